@@ -1,0 +1,55 @@
+"""Shared plumbing of the benchmark scripts: a results table on stdout and a JSON file."""
+
+import datetime
+import json
+import os
+import platform
+import subprocess
+import time
+
+import jax
+
+RESULTS_DIR = os.path.join(os.path.dirname(__file__), "results")
+
+
+def device_name() -> str:
+  dev = jax.devices()[0]
+  return dev.device_kind if dev.platform != "cpu" else f"CPU ({platform.processor() or platform.machine()}, {os.cpu_count()} cores)"
+
+
+def commit() -> str:
+  try:
+    return subprocess.check_output(["git", "rev-parse", "--short", "HEAD"], text=True,
+                                   stderr=subprocess.DEVNULL, cwd=os.path.dirname(__file__)).strip()
+  except (OSError, subprocess.CalledProcessError):
+    return "unknown"
+
+
+def timed(fn, *args):
+  """(result, seconds) of fn(*args), blocking until the result is computed."""
+  start = time.perf_counter()
+  out = jax.block_until_ready(fn(*args))
+  return out, time.perf_counter() - start
+
+
+def report(name: str, rows: list[dict], out: str | None = None, **meta) -> str:
+  """Print rows as a table and write them, with the device, date and commit, as JSON."""
+  keys = list(rows[0])
+  widths = [max(len(k), *(len(_fmt(r[k])) for r in rows)) for k in keys]
+  print(" | ".join(k.rjust(w) for k, w in zip(keys, widths)))
+  print("-+-".join("-" * w for w in widths))
+  for r in rows:
+    print(" | ".join(_fmt(r[k]).rjust(w) for k, w in zip(keys, widths)))
+  record = {"benchmark": name, "device": device_name(), "jax": jax.__version__, "commit": commit(),
+            "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+            **meta, "rows": rows}
+  out = out or os.path.join(RESULTS_DIR, f"{name}_{jax.devices()[0].platform}.json")
+  os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
+  with open(out, "w") as f:
+    json.dump(record, f, indent=1)
+  print(f"wrote {out} ({record['device']}, commit {record['commit']})")
+  return out
+
+
+def _fmt(v) -> str:
+  return f"{v:,.1f}" if isinstance(v, float) else str(v)

@@ -1,0 +1,262 @@
+"""GraspEnv: the paper's reach-and-grip task on the arm-claw scene, stepped by MJX, brax Env API."""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from brax.envs.base import Env, State
+from mujoco import mjx
+
+from hrl_mjx import rewards
+
+ASSET = os.path.join(os.path.dirname(__file__), "assets", "arm_claw.xml")
+
+# Arm geometry of arm_claw.xml, used by the analytic inverse kinematics below.
+SHOULDER_HEIGHT = 0.15
+UPPER_ARM = 0.25
+FOREARM = 0.25
+WRIST_TO_HAND = 0.098
+NUM_ARM_JOINTS = 4
+FINGER_OPEN = 0.04
+
+
+@dataclasses.dataclass(frozen=True)
+class GraspConfig:
+  """Task settings; `GraspEnv(**overrides)` replaces any of them."""
+
+  episode_length: int = 500  # control steps per episode (paper: 500)
+  ctrl_dt: float = 0.02  # seconds per control step (policy rate 50 Hz)
+  sim_dt: float = 0.005  # MuJoCo timestep; ctrl_dt / sim_dt substeps per control step
+  object_x: tuple[float, float] = (0.25, 0.42)  # object centre region, metres from the arm base
+  object_y: tuple[float, float] = (-0.15, 0.15)
+  object_yaw_noise: float = 0.0  # radians of random yaw on top of facing the arm base
+  min_start_dist: float = 0.12  # minimum d(H, C) at reset (paper 5.1: "sufficient distance")
+  home_hand: tuple[float, float, float] = (0.22, 0.0, 0.14)  # hand position of the home pose
+  home_noise: float = 0.05  # uniform noise (radians) on each arm joint of the home pose
+  # Eq. 16: r_gripper = c1 d(H,C) + c2 1[d(H,C) < eps] + c3 d(FT1,FT2); the paper fixes only the
+  # signs c1, c3 < 0 < c2.
+  c1: float = -1.0
+  c2: float = 1.0
+  c3: float = -2.0
+  reach_eps: float = 0.02  # eps of eq. 16 and of the `reached` metric, metres
+  lift_height: float = 0.05  # `lifted`: object this far above its rest height while grasped
+  # The env's own task reward (what a flat baseline and, by default, the manager optimise):
+  # w_reach (1 - tanh(reach_scale d(H,C))) + w_grasp grasped + w_lift grasped min(lift/lift_height, 1)
+  w_reach: float = 1.0
+  w_grasp: float = 1.0
+  w_lift: float = 2.0
+  reach_scale: float = 10.0
+
+  def __post_init__(self):
+    checks = [
+        ("episode_length", self.episode_length > 0, "an integer > 0"),
+        ("ctrl_dt", self.ctrl_dt > 0, "> 0"),
+        ("sim_dt", 0 < self.sim_dt <= self.ctrl_dt, f"in (0, ctrl_dt={self.ctrl_dt}]"),
+        ("c1", self.c1 < 0, "< 0 (paper: c1 < 0)"),
+        ("c2", self.c2 > 0, "> 0 (paper: c2 > 0)"),
+        ("c3", self.c3 < 0, "< 0 (paper: c3 < 0)"),
+        ("reach_eps", self.reach_eps > 0, "> 0"),
+        ("lift_height", self.lift_height > 0, "> 0"),
+        ("min_start_dist", self.min_start_dist >= 0, ">= 0"),
+        ("object_x", self.object_x[0] <= self.object_x[1], "a (low, high) pair with low <= high"),
+        ("object_y", self.object_y[0] <= self.object_y[1], "a (low, high) pair with low <= high"),
+    ]
+    for key, ok, allowed in checks:
+      if not ok:
+        raise ValueError(f"env.{key}={getattr(self, key)!r} is invalid: must be {allowed}")
+    steps = self.ctrl_dt / self.sim_dt
+    if abs(steps - round(steps)) > 1e-6:
+      raise ValueError(f"env.ctrl_dt={self.ctrl_dt} must be a multiple of env.sim_dt={self.sim_dt}")
+    corners = np.array([[x, y] for x in self.object_x for y in self.object_y])
+    far = np.max(np.linalg.norm(corners - np.array(self.home_hand[:2]), axis=-1))
+    if np.hypot(far, self.home_hand[2] - 0.02) < self.min_start_dist + 0.03:
+      raise ValueError(
+          f"env.min_start_dist={self.min_start_dist} cannot be met inside object_x/object_y "
+          "from home_hand: lower it or widen the region")
+
+  @property
+  def n_substeps(self) -> int:
+    return int(round(self.ctrl_dt / self.sim_dt))
+
+
+def default_config() -> GraspConfig:
+  """The defaults of GraspEnv (episode of 500 control steps, as in the paper)."""
+  return GraspConfig()
+
+
+def arm_ik(hand_pos: jnp.ndarray) -> jnp.ndarray:
+  """Joint angles [..., 4] that put the hand site at `hand_pos` [..., 3] with the claw pointing down.
+
+  Elbow-up solution; targets out of reach are pulled onto the workspace boundary.
+  """
+  x, y, z = hand_pos[..., 0], hand_pos[..., 1], hand_pos[..., 2]
+  yaw = jnp.arctan2(y, x)
+  u = jnp.hypot(x, y)
+  v = SHOULDER_HEIGHT - (z + WRIST_TO_HAND)  # downward from the shoulder, in the arm plane
+  d2 = u**2 + v**2
+  cos_elbow = (d2 - UPPER_ARM**2 - FOREARM**2) / (2 * UPPER_ARM * FOREARM)
+  elbow = jnp.arccos(jnp.clip(cos_elbow, -1.0, 1.0))
+  shoulder = jnp.arctan2(v, u) - jnp.arctan2(FOREARM * jnp.sin(elbow), UPPER_ARM + FOREARM * jnp.cos(elbow))
+  wrist = -(shoulder + elbow)
+  return jnp.stack([yaw, shoulder, elbow, wrist], axis=-1)
+
+
+def _yaw_quat(yaw: jnp.ndarray) -> jnp.ndarray:
+  return jnp.array([jnp.cos(yaw / 2), 0.0, 0.0, jnp.sin(yaw / 2)])
+
+
+class GraspEnv(Env):
+  """Reach-and-grip with the arm-claw scene (paper 5.1), following brax's Env API.
+
+  Actions are 5 numbers in [-1, 1]: position targets for the 4 arm joints over their ranges and one
+  claw command (-1 closed, +1 open) driving both fingers. `state.info["subtask_rewards"]` holds
+  (r_reacher, r_gripper) of the step, `state.reward` the task reward of GraspConfig.
+  """
+
+  def __init__(self, config: GraspConfig | None = None, **overrides: Any):
+    config = config or default_config()
+    self.config = dataclasses.replace(config, **overrides) if overrides else config
+    spec = mujoco.MjSpec.from_file(ASSET)
+    spec.option.timestep = self.config.sim_dt
+    self.mj_model = spec.compile()
+    self.mjx_model = mjx.put_model(self.mj_model)
+    m = self.mj_model
+    self._hand = m.site("hand").id
+    self._ft1 = m.site("fingertip1").id
+    self._ft2 = m.site("fingertip2").id
+    self._obj_site = m.site("object").id
+    self._obj_qadr = m.jnt_qposadr[m.joint("object").id]
+    self._obj_vadr = m.jnt_dofadr[m.joint("object").id]
+    self._obj_rest_z = float(m.geom("object").size[2])
+    self._nq_robot = NUM_ARM_JOINTS + 2
+    self._ctrl_lo = jnp.asarray(m.actuator_ctrlrange[:, 0])
+    self._ctrl_hi = jnp.asarray(m.actuator_ctrlrange[:, 1])
+    self._home = jnp.concatenate([arm_ik(jnp.asarray(self.config.home_hand)), jnp.full(2, FINGER_OPEN)])
+    # MJX keeps a fixed list of candidate contacts; find those between each pad and the object.
+    data = jax.jit(mjx.forward)(self.mjx_model, mjx.make_data(self.mjx_model))
+    geoms = np.asarray(data._impl.contact.geom)
+    obj, pads = m.geom("object").id, (m.geom("pad1").id, m.geom("pad2").id)
+    self._pad_contacts = [np.flatnonzero(np.all(np.sort(geoms, axis=1) == sorted((p, obj)), axis=1)) for p in pads]
+    if any(len(ids) == 0 for ids in self._pad_contacts):
+      raise ValueError("arm_claw.xml: pads and object must be able to collide")
+
+  # --- brax Env API -------------------------------------------------------------------------
+
+  @property
+  def observation_size(self) -> int:
+    return 2 * self._nq_robot + 3 * 3 + 3
+
+  @property
+  def action_size(self) -> int:
+    return NUM_ARM_JOINTS + 1
+
+  @property
+  def backend(self) -> str:
+    return "mjx"
+
+  @property
+  def episode_length(self) -> int:
+    return self.config.episode_length
+
+  def reset(self, rng: jax.Array) -> State:
+    cfg = self.config
+    rng, k_arm, k_obj, k_yaw = jax.random.split(rng, 4)
+    arm = self._home[:NUM_ARM_JOINTS] + jax.random.uniform(
+        k_arm, (NUM_ARM_JOINTS,), minval=-cfg.home_noise, maxval=cfg.home_noise)
+    robot_q = jnp.concatenate([arm, self._home[NUM_ARM_JOINTS:]])
+    data = mjx.make_data(self.mjx_model)
+    qpos = data.qpos.at[: self._nq_robot].set(robot_q)
+    data = mjx.forward(self.mjx_model, data.replace(qpos=qpos, ctrl=robot_q))
+    hand = data.site_xpos[self._hand]
+    obj_xy = self._sample_object_xy(k_obj, hand)
+    yaw = jnp.arctan2(obj_xy[1], obj_xy[0]) + cfg.object_yaw_noise * jax.random.uniform(k_yaw, minval=-1, maxval=1)
+    obj_q = jnp.concatenate([obj_xy, jnp.array([self._obj_rest_z]), _yaw_quat(yaw)])
+    qpos = qpos.at[self._obj_qadr : self._obj_qadr + 7].set(obj_q)
+    data = mjx.forward(self.mjx_model, data.replace(qpos=qpos))
+    obs, metrics, subtask, reward = self._evaluate(data)
+    info = {"rng": rng, "subtask_rewards": subtask}
+    zero = jnp.zeros(())
+    return State(data, obs, reward, zero, metrics | {"physics_nan": zero}, info)
+
+  def step(self, state: State, action: jax.Array) -> State:
+    action = jnp.clip(action, -1.0, 1.0)
+    ctrl_action = jnp.concatenate([action, action[-1:]])  # one claw command drives both fingers
+    ctrl = self._ctrl_lo + (ctrl_action + 1.0) * 0.5 * (self._ctrl_hi - self._ctrl_lo)
+    data0 = state.pipeline_state.replace(ctrl=ctrl)
+    data = jax.lax.fori_loop(0, self.config.n_substeps, lambda _, d: mjx.step(self.mjx_model, d), data0)
+    # Physics that blows up ends this episode only: keep the last finite state, flag it.
+    finite = jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel))
+    data = jax.tree.map(lambda new, old: jnp.where(finite, new, old), data, data0)
+    obs, metrics, subtask, reward = self._evaluate(data)
+    nan = (~finite).astype(jnp.float32)
+    info = state.info | {"subtask_rewards": subtask * finite}
+    metrics = state.metrics | metrics | {"physics_nan": nan}  # keep keys that wrappers added
+    return state.replace(pipeline_state=data, obs=obs, reward=reward * finite,
+                         done=jnp.maximum(state.done, nan), metrics=metrics, info=info)
+
+  # --- helpers ------------------------------------------------------------------------------
+
+  def _sample_object_xy(self, rng: jax.Array, hand: jax.Array, tries: int = 16) -> jax.Array:
+    """First of `tries` uniform draws in the region that is min_start_dist from the hand.
+
+    If none is, the region corner farthest from the hand (GraspConfig checks it is far enough).
+    """
+    cfg = self.config
+    lo = jnp.array([cfg.object_x[0], cfg.object_y[0]])
+    hi = jnp.array([cfg.object_x[1], cfg.object_y[1]])
+    xy = jax.random.uniform(rng, (tries, 2), minval=lo, maxval=hi)
+    corners = jnp.array([[x, y] for x in cfg.object_x for y in cfg.object_y])
+    xy = jnp.concatenate([xy, corners])
+
+    def dist(p):
+      return rewards.distance(jnp.concatenate([p, jnp.full(p.shape[:-1] + (1,), self._obj_rest_z)], -1), hand)
+
+    d = dist(xy)
+    ok = d[:tries] >= cfg.min_start_dist
+    fallback = tries + jnp.argmax(d[tries:])
+    return xy[jnp.where(jnp.any(ok), jnp.argmax(ok), fallback)]
+
+  def _evaluate(self, data: mjx.Data):
+    """Observation, metrics, (r_reacher, r_gripper) and task reward of a state."""
+    cfg = self.config
+    hand = data.site_xpos[self._hand]
+    obj = data.site_xpos[self._obj_site]
+    ft1, ft2 = data.site_xpos[self._ft1], data.site_xpos[self._ft2]
+    d = rewards.distance(hand, obj)
+    finger_dist = rewards.distance(ft1, ft2)
+    height = obj[2] - self._obj_rest_z
+    dist = data._impl.contact.dist  # MJX's static contact list (no public accessor yet)
+    touching = [jnp.any(dist[ids] < 1e-3) for ids in self._pad_contacts]
+    grasped = (touching[0] & touching[1]).astype(jnp.float32)
+    lifted = grasped * (height >= cfg.lift_height)
+    r_reacher = rewards.reacher_reward(hand, obj)
+    r_gripper = rewards.gripper_reward(hand, obj, ft1, ft2, cfg.c1, cfg.c2, cfg.c3, cfg.reach_eps)
+    terms = {
+        "reach": 1.0 - jnp.tanh(cfg.reach_scale * d),
+        "grasp": grasped,
+        "lift": grasped * jnp.clip(height / cfg.lift_height, 0.0, 1.0),
+    }
+    reward = cfg.w_reach * terms["reach"] + cfg.w_grasp * terms["grasp"] + cfg.w_lift * terms["lift"]
+    progress = data.time / (cfg.episode_length * cfg.ctrl_dt)
+    obs = jnp.concatenate([
+        data.qpos[: self._nq_robot], data.qvel[: self._nq_robot], hand, obj, obj - hand,
+        finger_dist[None], height[None], progress[None]])
+    metrics = {
+        "hand_object_dist": d,
+        "finger_dist": finger_dist,
+        "object_height": height,
+        "reached": (d < cfg.reach_eps).astype(jnp.float32),
+        "grasped": grasped,
+        "lifted": lifted,
+        "success": lifted,
+        **{f"reward_{k}": v for k, v in terms.items()},
+        "r_reacher": r_reacher,
+        "r_gripper": r_gripper,
+    }
+    return obs, metrics, jnp.stack([r_reacher, r_gripper]), reward

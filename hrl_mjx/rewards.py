@@ -1,0 +1,60 @@
+"""The paper's sub-task rewards (eq. 15, 16), their blend (eq. 17) and the alpha bias (section 4).
+
+Pure jnp functions of arrays: every argument broadcasts over leading batch dimensions, positions
+carry the xyz coordinate in their last axis.
+"""
+
+import jax.numpy as jnp
+
+
+def distance(a: jnp.ndarray, b: jnp.ndarray) -> jnp.ndarray:
+  """Euclidean distance over the last axis, [...]."""
+  return jnp.linalg.norm(a - b, axis=-1)
+
+
+def reacher_reward(hand_pos: jnp.ndarray, object_pos: jnp.ndarray) -> jnp.ndarray:
+  """Eq. 15: r_reacher = -d(H, C)."""
+  return -distance(hand_pos, object_pos)
+
+
+def gripper_reward(
+    hand_pos: jnp.ndarray,
+    object_pos: jnp.ndarray,
+    finger1_pos: jnp.ndarray,
+    finger2_pos: jnp.ndarray,
+    c1: float,
+    c2: float,
+    c3: float,
+    eps: float,
+) -> jnp.ndarray:
+  """Eq. 16: r_gripper = c1 d(H, C) + c2 1[d(H, C) < eps] + c3 d(FT1, FT2), with c1, c3 < 0 < c2."""
+  d = distance(hand_pos, object_pos)
+  return c1 * d + c2 * (d < eps).astype(d.dtype) + c3 * distance(finger1_pos, finger2_pos)
+
+
+def blend_rewards(alpha: jnp.ndarray, r_reacher: jnp.ndarray, r_gripper: jnp.ndarray) -> jnp.ndarray:
+  """Eq. 17: r = alpha r_reacher + (1 - alpha) r_gripper."""
+  return alpha * r_reacher + (1.0 - alpha) * r_gripper
+
+
+def blend_subtasks(weights: jnp.ndarray, rewards: jnp.ndarray) -> jnp.ndarray:
+  """K-sub-task form of eq. 17: weights on the simplex [..., K] times rewards [..., K] -> [...].
+
+  With K = 2 and weights (alpha, 1 - alpha) it equals `blend_rewards`.
+  """
+  return jnp.sum(weights * rewards, axis=-1)
+
+
+def alpha_to_weights(alpha: jnp.ndarray) -> jnp.ndarray:
+  """The two-sub-task simplex point (alpha, 1 - alpha), [...] -> [..., 2]."""
+  return jnp.stack([alpha, 1.0 - alpha], axis=-1)
+
+
+def biased_alpha(alpha: jnp.ndarray, t: jnp.ndarray, bias_after: int, bias: float) -> jnp.ndarray:
+  """Section 4: alpha' = alpha if t < N else max(alpha - b, 0).
+
+  `t` counts environment steps since the episode start (the paper writes n >= N with n counting
+  manager decisions; with 500-step episodes and tau >= 5 there are at most 100 decisions, so that
+  bias would never fire). `bias = 0` turns the bias off.
+  """
+  return jnp.where(t < bias_after, alpha, jnp.maximum(alpha - bias, 0.0))

@@ -1,0 +1,35 @@
+"""Shared fixtures: one GraspEnv and one set of jitted, vmapped functions for the whole session.
+
+MJX compiles slowly on CPU, so the tests reuse these compiled functions and JAX's persistent
+compilation cache (also across the CLI subprocess tests, which read HRL_MJX_JAX_CACHE).
+"""
+
+import os
+
+CACHE_DIR = os.environ.setdefault("HRL_MJX_JAX_CACHE", os.path.expanduser("~/.cache/hrl_mjx/jax"))
+
+import jax  # noqa: E402
+import pytest  # noqa: E402
+
+jax.config.update("jax_compilation_cache_dir", CACHE_DIR)
+jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+jax.config.update("jax_persistent_cache_min_entry_size_bytes", -1)
+
+from hrl_mjx.envs import GraspEnv  # noqa: E402
+
+BATCH = 8  # envs in the shared batched functions
+
+
+@pytest.fixture(scope="session")
+def env():
+  return GraspEnv()
+
+
+@pytest.fixture(scope="session")
+def batch_reset(env):
+  return jax.jit(lambda key: jax.vmap(env.reset)(jax.random.split(key, BATCH)))
+
+
+@pytest.fixture(scope="session")
+def batch_step(env):
+  return jax.jit(jax.vmap(env.step))

@@ -1,0 +1,133 @@
+"""GraspEnv: shapes, finiteness, reset distribution, collision filtering, rewards in a rollout, NaN."""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from hrl_mjx import rewards
+from hrl_mjx.envs import GraspConfig, GraspEnv, default_config
+from hrl_mjx.envs.scripted import scripted_action
+
+from conftest import BATCH
+
+
+def random_rollout(batch_reset, batch_step, action_size, steps, seed=0):
+  key = jax.random.PRNGKey(seed)
+  state = batch_reset(key)
+  states = [state]
+  for i in range(steps):
+    action = jax.random.uniform(jax.random.fold_in(key, i), (BATCH, action_size), minval=-1, maxval=1)
+    state = batch_step(state, action)
+    states.append(state)
+  return states
+
+
+@pytest.fixture(scope="module")
+def rollout(env, batch_reset, batch_step):
+  return random_rollout(batch_reset, batch_step, env.action_size, steps=25)
+
+
+def test_default_config_is_the_papers_episode():
+  cfg = default_config()
+  assert cfg.episode_length == 500 and cfg.n_substeps == 4
+  assert cfg.c1 < 0 < cfg.c2 and cfg.c3 < 0
+
+
+def test_shapes_and_finite(env, rollout):
+  assert env.observation_size == 24 and env.action_size == 5
+  for state in (rollout[0], rollout[-1]):
+    assert state.obs.shape == (BATCH, env.observation_size)
+    assert state.reward.shape == state.done.shape == (BATCH,)
+    assert state.info["subtask_rewards"].shape == (BATCH, 2)
+    for leaf in jax.tree.leaves((state.obs, state.reward, state.metrics, state.info["subtask_rewards"])):
+      assert np.all(np.isfinite(leaf))
+    for key in ("hand_object_dist", "finger_dist", "object_height", "reached", "grasped", "lifted", "success"):
+      assert state.metrics[key].shape == (BATCH,)
+  assert float(rollout[-1].done.max()) == 0.0  # no termination without NaN physics
+
+
+def test_subtask_rewards_in_rollout(env, rollout):
+  cfg = env.config
+  for state in rollout[1:]:
+    m, sub, xpos = state.metrics, state.info["subtask_rewards"], state.pipeline_state.site_xpos
+    np.testing.assert_allclose(sub[:, 0], -m["hand_object_dist"], rtol=1e-6)
+    hand, obj, ft1, ft2 = (xpos[:, env.mj_model.site(n).id] for n in ("hand", "object", "fingertip1", "fingertip2"))
+    np.testing.assert_allclose(np.linalg.norm(hand - obj, axis=-1), m["hand_object_dist"], rtol=1e-5)
+    expected = rewards.gripper_reward(hand, obj, ft1, ft2, cfg.c1, cfg.c2, cfg.c3, cfg.reach_eps)
+    np.testing.assert_allclose(sub[:, 1], expected, rtol=1e-5, atol=1e-6)
+
+
+def test_observation_progress_counts_episode(env, rollout):
+  np.testing.assert_allclose(rollout[10].obs[:, -1], 10 / env.config.episode_length, rtol=1e-4)
+
+
+def test_reset_region_and_min_distance(env, batch_reset):
+  cfg = env.config
+  obj_id, hand_id = env.mj_model.site("object").id, env.mj_model.site("hand").id
+  xy, dist, home = [], [], []
+  for i in range(32):  # 256 resets
+    s = batch_reset(jax.random.PRNGKey(100 + i))
+    xpos = np.asarray(s.pipeline_state.site_xpos)
+    xy.append(xpos[:, obj_id, :2])
+    dist.append(np.asarray(s.metrics["hand_object_dist"]))
+    home.append(np.asarray(s.pipeline_state.qpos[:, :4]))
+  xy, dist, home = np.concatenate(xy), np.concatenate(dist), np.concatenate(home)
+  assert np.all((xy[:, 0] >= cfg.object_x[0] - 1e-6) & (xy[:, 0] <= cfg.object_x[1] + 1e-6))
+  assert np.all((xy[:, 1] >= cfg.object_y[0] - 1e-6) & (xy[:, 1] <= cfg.object_y[1] + 1e-6))
+  assert dist.min() >= cfg.min_start_dist - 1e-6
+  assert xy[:, 0].std() > 0.03 and xy[:, 1].std() > 0.05  # actually random over the region
+  spread = home - home.mean(0)
+  assert np.all(np.abs(spread) <= 2 * cfg.home_noise + 1e-6) and spread.std() > cfg.home_noise / 4
+
+
+def test_min_distance_binds(batch_reset):
+  """With a large minimum distance, resets must move objects away from the hand, never violate it."""
+  env = GraspEnv(min_start_dist=0.2)
+  reset = jax.jit(jax.vmap(env.reset))
+  s = reset(jax.random.split(jax.random.PRNGKey(0), 64))
+  assert float(s.metrics["hand_object_dist"].min()) >= 0.2 - 1e-6
+
+
+def test_only_pads_object_and_table_can_touch(env, rollout):
+  m = env.mj_model
+  allowed = {m.geom(n).id for n in ("pad1", "pad2", "object", "table")}
+  pairs = np.asarray(rollout[-1].pipeline_state._impl.contact.geom)[0]
+  assert set(pairs.ravel()) <= allowed
+  names = {tuple(sorted(m.geom(int(g)).name for g in p)) for p in pairs}
+  assert ("pad1", "pad2") not in names and ("object", "table") in names
+  arm = [i for i in range(m.ngeom) if i not in allowed]
+  assert np.all(m.geom_contype[arm] == 0) and np.all(m.geom_conaffinity[arm] == 0)
+
+
+def test_scripted_grasp_and_lift(env, batch_reset, batch_step):
+  policy = jax.jit(jax.vmap(lambda s: scripted_action(env, s)))
+  state = batch_reset(jax.random.PRNGKey(7))
+  grasped_at, heights = [], []
+  for _ in range(200):  # 4 s: approach, descend, close, lift, hold
+    state = batch_step(state, policy(state))
+    grasped_at.append(np.asarray(state.metrics["grasped"]))
+    heights.append(np.asarray(state.metrics["object_height"]))
+  assert np.all(np.asarray(state.metrics["success"]) == 1.0), "every env must end grasped and lifted"
+  assert np.min(heights[-1]) >= env.config.lift_height
+  assert np.all(np.stack(grasped_at)[:60] == 0)  # not grasped while still approaching
+
+
+def test_nan_physics_ends_episode_only(env, batch_reset, batch_step):
+  state = batch_reset(jax.random.PRNGKey(3))
+  action = jnp.zeros((BATCH, env.action_size)).at[0].set(jnp.nan)  # poisons env 0's physics
+  nxt = batch_step(state, action)
+  assert np.asarray(nxt.done).tolist() == [1.0] + [0.0] * (BATCH - 1)
+  assert float(nxt.metrics["physics_nan"][0]) == 1.0 and float(nxt.metrics["physics_nan"][1:].sum()) == 0.0
+  for leaf in (nxt.obs, nxt.reward, nxt.info["subtask_rewards"], nxt.pipeline_state.qpos):
+    assert np.all(np.isfinite(leaf))
+  np.testing.assert_allclose(nxt.pipeline_state.qpos[0], state.pipeline_state.qpos[0])
+
+
+@pytest.mark.parametrize("key, value", [("c1", 0.5), ("c2", -1.0), ("c3", 0.0), ("episode_length", 0),
+                                        ("sim_dt", 0.03), ("min_start_dist", 5.0)])
+def test_config_refuses_bad_values(key, value):
+  with pytest.raises(ValueError, match=f"env.{key}"):
+    dataclasses.replace(GraspConfig(), **{key: value})
