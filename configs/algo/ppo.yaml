@@ -1,0 +1,17 @@
+# PPO (eq. 14) with GAE (eq. 11), the same algorithm at both levels.
+windows_per_iter: 4       # manager decisions per env per iteration: the rollout is windows_per_iter * tau steps
+gamma: 0.99               # worker discount per env step
+manager_gamma: null       # manager discount per decision; null: gamma ** tau (semi-MDP)
+gae_lambda: 0.95          # GAE lambda, both levels
+clip_eps: 0.2             # PPO clip range, both levels
+vf_coef: 0.5              # value loss weight
+ent_coef: 1.0e-3          # worker entropy bonus
+manager_ent_coef: 1.0e-3  # manager entropy bonus
+value_clip: null          # PPO2-style value clipping range; null: off
+epochs: 4                 # passes over each iteration's batch
+num_minibatches: 4        # minibatches per pass (same count for both levels); must divide envs * windows_per_iter
+max_grad_norm: 1.0        # global gradient-norm clip
+normalize_obs: true       # running mean/std normalisation of observations
+normalize_advantage: true # standardise advantages per batch
+worker_hidden: [256, 256] # worker actor and critic hidden layers
+manager_hidden: [64, 64]  # manager actor and critic hidden layers

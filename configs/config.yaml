@@ -1,0 +1,41 @@
+# hrl_mjx training config. Any key can be set on the command line:
+#   python -m hrl_mjx.train tau=20 envs=512
+#   python -m hrl_mjx.train -m tau=5,10,20          (one run per tau, in RUN_DIR/<job number>)
+#   python -m hrl_mjx.train resume=RUN_DIR total_steps=4000000
+defaults:
+  - env: grasp            # the task and its reward constants (configs/env/)
+  - algo: ppo             # PPO/GAE settings of both levels (configs/algo/)
+  - experiment: null      # optional preset overriding any of the above (configs/experiment/)
+  - override hydra/job_logging: stdout   # log to the terminal; the run folder gets metrics, not logs
+  - _self_
+
+tau: 20                   # worker steps per manager decision (paper: 5, 10, 20); must divide env.episode_length
+envs: 512                 # parallel environments
+total_steps: 2000000      # environment steps to train for (all envs together)
+seed: 0                   # PRNG seed of params, env resets and sampling
+mode: hierarchical        # hierarchical: manager picks alpha every tau steps | flat: one PPO policy, no manager
+alpha_bias: 0.0           # b of section 4: alpha' = max(alpha - b, 0) once t >= bias_after; 0 turns it off (paper exp. 2: 0.5)
+bias_after: 100           # N of section 4, counted in env steps since the episode start
+lr: 3.0e-4                # worker learning rate (Adam)
+manager_lr: 3.0e-4        # manager learning rate (Adam)
+manager_reward: task      # what the manager's window reward sums: task (env reward) | blended (eq. 17, the worker's)
+worker_sees_alpha: true   # append the current alpha to the worker's observation
+flat_reward: task         # flat mode only: task (env reward) | blended (eq. 17 with flat_alpha / the schedule)
+flat_alpha: 0.5           # flat mode, blended, constant schedule: the fixed alpha
+flat_alpha_schedule: constant  # flat mode, blended: constant | linear (alpha from 1 at t=0 to 0 at the episode end)
+log_every: 1              # iterations between metrics rows (CSV and TensorBoard)
+checkpoint_every: 10      # iterations between `latest` checkpoints (one is also written at the end)
+run_dir: runs/${now:%Y-%m-%d_%H-%M-%S}  # where config, metrics, TensorBoard events and checkpoints go
+resume: null              # a run folder to continue from its latest checkpoint (its config is reused)
+overwrite: false          # allow training into a run_dir that already holds a run
+
+hydra:
+  run:
+    dir: ${hrl_run_dir:${resume},${run_dir}}
+  sweep:
+    dir: ${run_dir}
+    subdir: ${hydra.job.num}
+  output_subdir: null    # no .hydra/ folder: the resolved config is written as RUN_DIR/config.yaml
+  job_logging:
+    root:
+      level: WARNING     # hide jax's and orbax's INFO lines

@@ -1,0 +1,19 @@
+# GraspEnv settings (hrl_mjx/envs/grasp.py: GraspConfig holds the same defaults).
+episode_length: 500       # control steps per episode (paper: 500)
+ctrl_dt: 0.02             # seconds per control step
+sim_dt: 0.005             # MuJoCo timestep (ctrl_dt / sim_dt substeps per control step)
+object_x: [0.25, 0.42]    # object centre region (metres from the arm base)
+object_y: [-0.15, 0.15]
+object_yaw_noise: 0.0     # random yaw (radians) on top of the box facing the arm base
+min_start_dist: 0.12      # minimum d(H, C) at reset (paper 5.1)
+home_hand: [0.22, 0.0, 0.14]  # hand position of the home pose
+home_noise: 0.05          # uniform noise (radians) on each arm joint at reset
+c1: -1.0                  # eq. 16 weight of d(H, C); must be < 0
+c2: 1.0                   # eq. 16 bonus for d(H, C) < reach_eps; must be > 0
+c3: -2.0                  # eq. 16 weight of d(FT1, FT2); must be < 0
+reach_eps: 0.02           # eps of eq. 16 and of the `reached` metric (metres)
+lift_height: 0.05         # `lifted`/`success`: object this far above its rest height while grasped
+w_reach: 1.0              # task reward: weight of 1 - tanh(reach_scale d(H, C))
+w_grasp: 1.0              # task reward: weight of `grasped` (both pads touch the object)
+w_lift: 2.0               # task reward: weight of grasped * min(lift / lift_height, 1)
+reach_scale: 10.0         # task reward: sharpness of the reach term (1/metres)

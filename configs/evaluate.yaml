@@ -1,0 +1,17 @@
+# python -m hrl_mjx.evaluate run_dir=RUN_DIR episodes=N
+defaults:
+  - override hydra/job_logging: stdout
+  - _self_
+
+run_dir: ???              # a training run folder (holds config.yaml and checkpoints/)
+episodes: 16              # deterministic episodes, all run in parallel, fresh random object positions
+seed: 12345               # PRNG seed of the evaluation resets (kept apart from training seeds)
+checkpoint: latest        # latest | best
+
+hydra:
+  run:
+    dir: ${run_dir}/eval
+  output_subdir: null    # no .hydra/ folder in RUN_DIR/eval
+  job_logging:
+    root:
+      level: WARNING     # hide jax's and orbax's INFO lines

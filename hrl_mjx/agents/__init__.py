@@ -1,0 +1,1 @@
+"""Policy levels: networks (manager + worker) and the PPO/GAE losses both levels share."""

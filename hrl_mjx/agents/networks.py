@@ -1,0 +1,144 @@
+"""Manager and worker networks and their action distributions.
+
+Worker: a Gaussian over raw actions with a state-independent log std (CleanRL's continuous PPO);
+the env clips actions to [-1, 1]. Manager: a Beta distribution over alpha in (0, 1), a proper
+bounded distribution with an exact log-probability. Each level has its own actor and critic.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Callable, Sequence
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+from jax.scipy import special
+
+ALPHA_EPS = 1e-4  # Beta samples are kept this far inside (0, 1) so log-probs stay finite
+
+
+class MLP(nn.Module):
+  """Fully connected net with swish activations (brax's default) and a linear head."""
+
+  hidden: Sequence[int]
+  out: int
+  head_scale: float = 1.0
+
+  @nn.compact
+  def __call__(self, x):
+    for size in self.hidden:
+      x = nn.swish(nn.Dense(size, kernel_init=nn.initializers.orthogonal(jnp.sqrt(2.0)))(x))
+    return nn.Dense(self.out, kernel_init=nn.initializers.orthogonal(self.head_scale))(x)
+
+
+class GaussianActor(nn.Module):
+  hidden: Sequence[int]
+  action_size: int
+  init_log_std: float = -0.5
+
+  @nn.compact
+  def __call__(self, obs):
+    mean = MLP(self.hidden, self.action_size, head_scale=0.01)(obs)
+    log_std = self.param("log_std", nn.initializers.constant(self.init_log_std), (self.action_size,))
+    return mean, jnp.broadcast_to(log_std, mean.shape)
+
+
+class BetaActor(nn.Module):
+  """Concentrations (a, b) = 1 + softplus(net(obs)) > 1: a unimodal Beta over alpha."""
+
+  hidden: Sequence[int]
+
+  @nn.compact
+  def __call__(self, obs):
+    out = MLP(self.hidden, 2, head_scale=0.01)(obs)
+    conc = 1.0 + jax.nn.softplus(out)
+    return conc[..., 0], conc[..., 1]
+
+
+class Critic(nn.Module):
+  hidden: Sequence[int]
+
+  @nn.compact
+  def __call__(self, obs):
+    return MLP(self.hidden, 1)(obs)[..., 0]
+
+
+# --- distributions -------------------------------------------------------------------------
+
+def gaussian_sample(key, mean, log_std):
+  return mean + jnp.exp(log_std) * jax.random.normal(key, mean.shape)
+
+
+def gaussian_log_prob(x, mean, log_std):
+  z = (x - mean) * jnp.exp(-log_std)
+  return jnp.sum(-0.5 * z**2 - log_std - 0.5 * jnp.log(2 * jnp.pi), axis=-1)
+
+
+def gaussian_entropy(log_std):
+  return jnp.sum(log_std + 0.5 * jnp.log(2 * jnp.pi * jnp.e), axis=-1)
+
+
+def beta_sample(key, a, b):
+  return jnp.clip(jax.random.beta(key, a, b), ALPHA_EPS, 1.0 - ALPHA_EPS)
+
+
+def beta_log_prob(x, a, b):
+  x = jnp.clip(x, ALPHA_EPS, 1.0 - ALPHA_EPS)
+  return (a - 1) * jnp.log(x) + (b - 1) * jnp.log1p(-x) - special.betaln(a, b)
+
+
+def beta_entropy(a, b):
+  return (special.betaln(a, b) - (a - 1) * special.digamma(a) - (b - 1) * special.digamma(b)
+          + (a + b - 2) * special.digamma(a + b))
+
+
+def beta_mean(a, b):
+  return a / (a + b)
+
+
+# --- one factory per policy level ------------------------------------------------------------
+
+@dataclasses.dataclass(frozen=True)
+class Level:
+  """One policy level: init and pure apply functions over a {'actor', 'critic'} param dict.
+
+  `dist(params, obs)` gives the distribution parameters, `sample(key, dist)`, `mode(dist)`,
+  `log_prob(action, dist)` and `entropy(dist)` act on them, `value(params, obs)` is the critic.
+  """
+
+  init: Callable
+  dist: Callable
+  value: Callable
+  sample: Callable
+  mode: Callable
+  log_prob: Callable
+  entropy: Callable
+
+
+def _level(actor: nn.Module, critic: nn.Module, obs_size: int, **fns) -> Level:
+  def init(key):
+    k1, k2 = jax.random.split(key)
+    dummy = jnp.zeros((1, obs_size))
+    return {"actor": actor.init(k1, dummy), "critic": critic.init(k2, dummy)}
+
+  return Level(init=init, dist=lambda p, obs: actor.apply(p["actor"], obs),
+               value=lambda p, obs: critic.apply(p["critic"], obs), **fns)
+
+
+def make_worker(obs_size: int, action_size: int, hidden: Sequence[int]) -> Level:
+  return _level(
+      GaussianActor(tuple(hidden), action_size), Critic(tuple(hidden)), obs_size,
+      sample=lambda key, d: gaussian_sample(key, *d),
+      mode=lambda d: d[0],
+      log_prob=lambda x, d: gaussian_log_prob(x, *d),
+      entropy=lambda d: gaussian_entropy(d[1]))
+
+
+def make_manager(obs_size: int, hidden: Sequence[int]) -> Level:
+  return _level(
+      BetaActor(tuple(hidden)), Critic(tuple(hidden)), obs_size,
+      sample=lambda key, d: beta_sample(key, *d),
+      mode=lambda d: beta_mean(*d),
+      log_prob=lambda x, d: beta_log_prob(x, *d),
+      entropy=lambda d: beta_entropy(*d))

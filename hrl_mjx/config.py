@@ -1,0 +1,132 @@
+"""TrainConfig: the frozen, validated settings of one training run, and its derived batch sizes.
+
+Hydra's yaml (configs/) is the user-facing form; `TrainConfig.from_dict` turns it into this object
+and checks every value once, before anything is compiled.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, Mapping
+
+MODES = ("hierarchical", "flat")
+REWARDS = ("task", "blended")
+SCHEDULES = ("constant", "linear")
+
+
+class ConfigError(ValueError):
+  """A config value that is out of range; the message names the key and what is allowed."""
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+  tau: int = 20  # worker steps per manager decision
+  envs: int = 512  # parallel environments
+  total_steps: int = 2_000_000  # environment steps to train for
+  seed: int = 0
+  mode: str = "hierarchical"  # hierarchical | flat
+  alpha_bias: float = 0.0  # b of section 4; 0 turns the bias off
+  bias_after: int = 100  # N of section 4, counted in env steps
+  lr: float = 3e-4  # worker learning rate
+  manager_lr: float = 3e-4
+  windows_per_iter: int = 4  # manager decisions per env per iteration (rollout = this * tau steps)
+  gamma: float = 0.99  # worker discount
+  manager_gamma: float | None = None  # manager discount per decision; None: gamma ** tau
+  gae_lambda: float = 0.95
+  clip_eps: float = 0.2
+  vf_coef: float = 0.5
+  ent_coef: float = 1e-3
+  manager_ent_coef: float = 1e-3
+  value_clip: float | None = None
+  epochs: int = 4
+  num_minibatches: int = 4
+  max_grad_norm: float = 1.0
+  normalize_obs: bool = True
+  normalize_advantage: bool = True
+  worker_hidden: tuple[int, ...] = (256, 256)
+  manager_hidden: tuple[int, ...] = (64, 64)
+  manager_reward: str = "task"  # task | blended: what the manager's semi-MDP reward sums
+  worker_sees_alpha: bool = True  # append the current alpha to the worker's observation
+  flat_reward: str = "task"  # flat mode: task (env reward) | blended (fixed or scheduled alpha)
+  flat_alpha: float = 0.5  # flat mode, blended, constant schedule
+  flat_alpha_schedule: str = "constant"  # constant | linear (alpha from 1 at t=0 to 0 at the end)
+  episode_length: int = 500
+  log_every: int = 1  # iterations between metrics rows
+  checkpoint_every: int = 10  # iterations between checkpoints
+
+  @classmethod
+  def from_dict(cls, values: Mapping[str, Any]) -> "TrainConfig":
+    known = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(values) - known)
+    if unknown:
+      raise ConfigError(f"unknown key {unknown[0]!r}: allowed keys are {', '.join(sorted(known))}")
+    values = dict(values)
+    for key in ("worker_hidden", "manager_hidden"):
+      if key in values:
+        values[key] = tuple(values[key])
+    cfg = cls(**values)
+    cfg.validate()
+    return cfg
+
+  def validate(self) -> None:
+    def need(key, ok, allowed):
+      if not ok:
+        raise ConfigError(f"{key}={getattr(self, key)!r} is invalid: must be {allowed}")
+
+    for key in ("tau", "envs", "seed", "total_steps", "windows_per_iter", "epochs", "num_minibatches",
+                "episode_length", "bias_after", "log_every", "checkpoint_every"):
+      need(key, isinstance(getattr(self, key), int) and not isinstance(getattr(self, key), bool),
+           "an integer")
+    need("tau", self.tau > 0, "an integer > 0")
+    need("envs", self.envs > 0, "an integer > 0")
+    need("total_steps", self.total_steps >= 0, "an integer >= 0")
+    need("episode_length", self.episode_length > 0, "an integer > 0")
+    need("tau", self.tau <= self.episode_length, f"<= episode_length ({self.episode_length})")
+    need("tau", self.episode_length % self.tau == 0,
+         f"a divisor of episode_length ({self.episode_length}) so that episodes end on decisions")
+    need("mode", self.mode in MODES, f"one of {', '.join(MODES)}")
+    need("manager_reward", self.manager_reward in REWARDS, f"one of {', '.join(REWARDS)}")
+    need("flat_reward", self.flat_reward in REWARDS, f"one of {', '.join(REWARDS)}")
+    need("flat_alpha_schedule", self.flat_alpha_schedule in SCHEDULES, f"one of {', '.join(SCHEDULES)}")
+    need("alpha_bias", 0.0 <= self.alpha_bias <= 1.0, "in [0, 1]")
+    need("flat_alpha", 0.0 <= self.flat_alpha <= 1.0, "in [0, 1]")
+    need("lr", self.lr > 0, "> 0")
+    need("manager_lr", self.manager_lr > 0, "> 0")
+    need("gamma", 0.0 <= self.gamma <= 1.0, "in [0, 1]")
+    if self.manager_gamma is not None:
+      need("manager_gamma", 0.0 <= self.manager_gamma <= 1.0, "in [0, 1] or null")
+    need("gae_lambda", 0.0 <= self.gae_lambda <= 1.0, "in [0, 1]")
+    need("clip_eps", self.clip_eps > 0, "> 0")
+    need("windows_per_iter", self.windows_per_iter > 0, "an integer > 0")
+    need("epochs", self.epochs > 0, "an integer > 0")
+    need("num_minibatches", self.num_minibatches > 0, "an integer > 0")
+    need("num_minibatches", (self.envs * self.windows_per_iter) % self.num_minibatches == 0,
+         f"a divisor of envs * windows_per_iter = {self.envs * self.windows_per_iter} "
+         "(the manager's batch per iteration)")
+    need("max_grad_norm", self.max_grad_norm > 0, "> 0")
+
+  # --- derived sizes (never written back into the config) -----------------------------------
+
+  @property
+  def steps_per_iter(self) -> int:
+    return self.envs * self.windows_per_iter * self.tau
+
+  @property
+  def num_iterations(self) -> int:
+    return -(-self.total_steps // self.steps_per_iter)
+
+  @property
+  def manager_discount(self) -> float:
+    return self.gamma**self.tau if self.manager_gamma is None else self.manager_gamma
+
+  @property
+  def hierarchical(self) -> bool:
+    return self.mode == "hierarchical"
+
+  @property
+  def worker_reward(self) -> str:
+    return "blended" if self.hierarchical else self.flat_reward
+
+  @property
+  def sees_alpha(self) -> bool:
+    return self.worker_sees_alpha and self.worker_reward == "blended"

@@ -1,0 +1,84 @@
+"""`python -m hrl_mjx.evaluate run_dir=RUN_DIR episodes=N`: deterministic episodes from a checkpoint.
+
+Prints reach, grasp and lift success rates and writes RUN_DIR/eval/alpha_trace.csv
+(episode,t,alpha: one row per env step) and RUN_DIR/eval/summary.json.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+
+import hydra
+from omegaconf import DictConfig, OmegaConf
+
+from hrl_mjx.train import CONFIG_DIR, UsageError, build_configs, enable_compilation_cache
+
+
+def evaluate(run_dir: str, episodes: int = 16, seed: int = 12345, checkpoint: str = "latest") -> dict:
+  """Run `episodes` deterministic episodes of the run's policy; returns (and writes) the summary."""
+  if not isinstance(episodes, int) or episodes <= 0:
+    raise UsageError(f"episodes={episodes!r} is invalid: must be an integer > 0")
+  if checkpoint not in ("latest", "best"):
+    raise UsageError(f"checkpoint={checkpoint!r} is invalid: must be one of latest, best")
+  cfg_path = os.path.join(run_dir, "config.yaml")
+  if not os.path.isfile(cfg_path) or not os.path.isdir(os.path.join(run_dir, "checkpoints", checkpoint)):
+    raise UsageError(f"run_dir={run_dir!r} is invalid: must be a run folder with config.yaml and checkpoints/{checkpoint}")
+  train_cfg, env_cfg = build_configs(OmegaConf.load(cfg_path))
+
+  import jax
+  import numpy as np
+
+  from hrl_mjx.checkpoint import Checkpointer
+  from hrl_mjx.envs import GraspEnv
+  from hrl_mjx.rollout import EPISODE_FLAGS
+  from hrl_mjx.trainer import make_trainer
+
+  enable_compilation_cache()
+  trainer = make_trainer(GraspEnv(env_cfg), train_cfg)
+  ckpt = Checkpointer(run_dir)
+  state, step = ckpt.restore(jax.jit(trainer.init)(jax.random.PRNGKey(train_cfg.seed)), which=checkpoint)
+  ckpt.close()
+  wb, _ = jax.jit(trainer.evaluate, static_argnums=2)(state, jax.random.PRNGKey(seed), episodes)
+  wb = jax.device_get(wb)
+  alpha = np.asarray(wb.alpha)  # [T, episodes]
+  flags = np.asarray(wb.info["ep_flags"])[-1]  # ever reached / grasped / lifted
+  summary = {
+      "run_dir": os.path.abspath(run_dir), "checkpoint": checkpoint, "step": int(step),
+      "episodes": episodes, "episode_length": int(alpha.shape[0]),
+      "episode_return": float(np.mean(wb.info["ep_task_return"][-1])),
+      "success_rate": float(np.mean(wb.info["success"][-1])),
+      **{f"{k}_rate": float(np.mean(flags[:, i])) for i, k in enumerate(EPISODE_FLAGS)},
+      "alpha_start": float(alpha[0].mean()), "alpha_end": float(alpha[-1].mean()),
+      "final_hand_object_dist": float(np.mean(wb.info["hand_object_dist"][-1])),
+  }
+  out = os.path.join(run_dir, "eval")
+  os.makedirs(out, exist_ok=True)
+  t_idx, ep_idx = np.meshgrid(np.arange(alpha.shape[0]), np.arange(episodes), indexing="ij")
+  rows = np.stack([ep_idx.T.ravel(), t_idx.T.ravel()], axis=1)
+  with open(os.path.join(out, "alpha_trace.csv"), "w") as f:
+    f.write("episode,t,alpha\n")
+    for (e, t), a in zip(rows, alpha.T.ravel()):
+      f.write(f"{e},{t},{a:.6f}\n")
+  with open(os.path.join(out, "summary.json"), "w") as f:
+    json.dump(summary, f, indent=1)
+  return summary
+
+
+@hydra.main(config_path=CONFIG_DIR, config_name="evaluate", version_base=None)
+def main(cfg: DictConfig) -> None:
+  try:
+    s = evaluate(cfg.run_dir, cfg.episodes, cfg.seed, cfg.checkpoint)
+  except UsageError as e:
+    print(f"error: {e}", file=sys.stderr)
+    sys.exit(2)
+  print(f"{s['episodes']} deterministic episodes of {s['run_dir']} (step {s['step']}):")
+  print(f"  reached {s['reached_rate']:.1%}  grasped {s['grasped_rate']:.1%}  lifted {s['lifted_rate']:.1%}"
+        f"  success (held at the end) {s['success_rate']:.1%}")
+  print(f"  episode return {s['episode_return']:.2f}  alpha start {s['alpha_start']:.2f} end {s['alpha_end']:.2f}")
+  print(f"wrote {os.path.join(s['run_dir'], 'eval', 'alpha_trace.csv')} and summary.json")
+
+
+if __name__ == "__main__":
+  main()

@@ -1,0 +1,170 @@
+"""The lax.scan nest: one manager decision every tau steps, tau worker steps inside each window.
+
+Decisions stay aligned across the batch: every env starts a window at the same step. An episode
+that ends inside a window (a termination; time-outs fall on window ends because tau divides the
+episode length) freezes that env, its remaining steps in the window are masked out of the losses,
+and it is reset at the next window boundary.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+from brax.envs.base import Env, State
+from brax.training.acme import running_statistics
+from flax import struct
+
+from hrl_mjx import rewards
+from hrl_mjx.agents.networks import Level
+from hrl_mjx.config import TrainConfig
+
+EPISODE_FLAGS = ("reached", "grasped", "lifted")  # "ever during the episode" flags, if the env has them
+
+
+@struct.dataclass
+class Runner:
+  """The batched env carry between iterations. All fields [B, ...]."""
+
+  env_state: State
+  t: jax.Array  # steps into the current episode
+  ended: jax.Array  # the episode ended inside the current window: frozen until the next reset
+  ep_task_return: jax.Array
+  ep_blended_return: jax.Array
+  ep_flags: jax.Array  # [B, len(EPISODE_FLAGS)] max over the episode so far
+
+
+@struct.dataclass
+class WorkerBatch:
+  """Worker transitions, [T, B, ...] with T = windows * tau. Observations are raw env obs."""
+
+  obs: jax.Array
+  next_obs: jax.Array  # the obs each step reached, before any reset (for time-out bootstrapping)
+  alpha: jax.Array  # the weight used in this step's reward (after any bias)
+  action: jax.Array
+  log_prob: jax.Array
+  reward: jax.Array
+  termination: jax.Array
+  done: jax.Array  # episode ended here (termination or time-out), or step masked
+  mask: jax.Array  # 1 where the env was live
+  info: dict  # per-step env metrics, for logging and evaluation
+
+
+@struct.dataclass
+class ManagerBatch:
+  """Manager semi-MDP transitions, [W, B, ...]: one per window."""
+
+  obs: jax.Array
+  next_obs: jax.Array
+  alpha: jax.Array  # raw Beta sample (what the log-prob is of)
+  log_prob: jax.Array
+  reward: jax.Array  # manager reward summed over the window's live steps
+  termination: jax.Array
+  done: jax.Array
+
+
+def tree_where(cond: jax.Array, x: Any, y: Any) -> Any:
+  """Per-env select over batched pytrees: x where cond[b] else y."""
+  def sel(a, b):
+    return jnp.where(cond.reshape(cond.shape + (1,) * (a.ndim - cond.ndim)), a, b)
+  return jax.tree.map(sel, x, y)
+
+
+def worker_input(cfg: TrainConfig, obs_norm: jax.Array, alpha: jax.Array) -> jax.Array:
+  return jnp.concatenate([obs_norm, alpha[..., None]], axis=-1) if cfg.sees_alpha else obs_norm
+
+
+def normalize(cfg: TrainConfig, normalizer, obs):
+  return running_statistics.normalize(obs, normalizer) if cfg.normalize_obs else obs
+
+
+def init_runner(env: Env, cfg: TrainConfig, key: jax.Array) -> Runner:
+  state = jax.vmap(env.reset)(jax.random.split(key, cfg.envs))
+  zeros = jnp.zeros(cfg.envs)
+  return Runner(state, jnp.zeros(cfg.envs, jnp.int32), jnp.zeros(cfg.envs, bool), zeros, zeros,
+                jnp.zeros((cfg.envs, len(EPISODE_FLAGS))))
+
+
+def make_rollout(env: Env, cfg: TrainConfig, worker: Level, manager: Level | None):
+  """rollout(worker_params, manager_params, normalizer, runner, key, deterministic, windows)."""
+  num_envs = cfg.envs
+
+  def reset_ended(runner: Runner, key) -> Runner:
+    def reset(r: Runner) -> Runner:
+      fresh = jax.vmap(env.reset)(jax.random.split(key, num_envs))
+      e = r.ended
+      return Runner(tree_where(e, fresh, r.env_state), jnp.where(e, 0, r.t), jnp.zeros_like(e),
+                    jnp.where(e, 0.0, r.ep_task_return), jnp.where(e, 0.0, r.ep_blended_return),
+                    jnp.where(e[:, None], 0.0, r.ep_flags))
+    # Resets cost two mjx.forward calls: run them only when some episode ended.
+    return jax.lax.cond(jnp.any(runner.ended), reset, lambda r: r, runner)
+
+  def step_alpha(alpha_window, t):
+    if cfg.hierarchical:
+      return alpha_window
+    if cfg.flat_alpha_schedule == "linear":
+      return 1.0 - t.astype(jnp.float32) / cfg.episode_length
+    return jnp.full(t.shape, cfg.flat_alpha)
+
+  def rollout(worker_params, manager_params, normalizer, runner: Runner, key, deterministic=False,
+              windows: int = cfg.windows_per_iter):
+
+    def worker_step(carry, key):
+      r, alpha_window = carry
+      state, active = r.env_state, ~r.ended
+      alpha = step_alpha(alpha_window, r.t)
+      dist = worker.dist(worker_params, worker_input(cfg, normalize(cfg, normalizer, state.obs), alpha))
+      action = worker.mode(dist) if deterministic else worker.sample(key, dist)
+      log_prob = worker.log_prob(action, dist)
+      nstate = tree_where(active, jax.vmap(env.step)(state, action), state)
+      r_task = nstate.reward
+      if cfg.worker_reward == "blended" or cfg.manager_reward == "blended":
+        sub = nstate.info["subtask_rewards"]
+        r_blend = rewards.blend_rewards(alpha, sub[:, 0], sub[:, 1])
+      else:
+        r_blend = jnp.zeros_like(r_task)
+      live = active.astype(jnp.float32)
+      t = r.t + active.astype(jnp.int32)
+      termination = (nstate.done > 0) & active
+      done = termination | ((t >= cfg.episode_length) & active)
+      flags = jnp.stack([nstate.metrics.get(k, jnp.zeros(num_envs)) for k in EPISODE_FLAGS], -1)
+      r = Runner(nstate, t, r.ended | done, r.ep_task_return + live * r_task,
+                 r.ep_blended_return + live * r_blend, jnp.maximum(r.ep_flags, flags * live[:, None]))
+      info = {k: nstate.metrics[k] for k in ("hand_object_dist", "success") if k in nstate.metrics}
+      if "subtask_rewards" in nstate.info:
+        info["subtask_rewards"] = nstate.info["subtask_rewards"]
+      info |= {"episode_done": done, "ep_task_return": r.ep_task_return,
+               "ep_blended_return": r.ep_blended_return, "ep_flags": r.ep_flags}
+      batch = WorkerBatch(
+          obs=state.obs, next_obs=nstate.obs, alpha=alpha, action=action, log_prob=log_prob,
+          reward=live * (r_blend if cfg.worker_reward == "blended" else r_task),
+          termination=termination.astype(jnp.float32), done=(done | ~active).astype(jnp.float32),
+          mask=live, info=info)
+      manager_reward = r_blend if cfg.manager_reward == "blended" else r_task
+      return (r, alpha_window), (batch, manager_reward * live)
+
+    def window(r: Runner, key):
+      k_reset, k_manager, k_steps = jax.random.split(key, 3)
+      r = reset_ended(r, k_reset)
+      obs = r.env_state.obs
+      if cfg.hierarchical:
+        dist = manager.dist(manager_params, normalize(cfg, normalizer, obs))
+        alpha_raw = manager.mode(dist) if deterministic else manager.sample(k_manager, dist)
+        log_prob = manager.log_prob(alpha_raw, dist)
+        alpha = (rewards.biased_alpha(alpha_raw, r.t, cfg.bias_after, cfg.alpha_bias)
+                 if cfg.alpha_bias > 0 else alpha_raw)
+      else:
+        alpha_raw = log_prob = alpha = jnp.zeros(num_envs)
+      (r, _), (wb, m_rewards) = jax.lax.scan(worker_step, (r, alpha), jax.random.split(k_steps, cfg.tau))
+      term = jnp.any(wb.termination > 0, axis=0).astype(jnp.float32)
+      mb = ManagerBatch(obs=obs, next_obs=r.env_state.obs, alpha=alpha_raw, log_prob=log_prob,
+                        reward=m_rewards.sum(0), termination=term, done=r.ended.astype(jnp.float32))
+      return r, (wb, mb)
+
+    runner, (wb, mb) = jax.lax.scan(window, runner, jax.random.split(key, windows))
+    # [W, tau, B, ...] -> [W * tau, B, ...]
+    wb = jax.tree.map(lambda x: x.reshape((-1,) + x.shape[2:]), wb)
+    return runner, wb, mb
+
+  return rollout

@@ -1,0 +1,216 @@
+"""Hydra entry point: `python -m hrl_mjx.train tau=20 envs=512`.
+
+The host loop only logs (CSV, TensorBoard, progress bar) and checkpoints; each iteration is one
+jit-compiled call. `run(cfg)` is the same as a Python API for notebooks.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+import sys
+import time
+from typing import Any
+
+import hydra
+from omegaconf import DictConfig, OmegaConf
+
+CONFIG_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "configs")
+# Where a resumed run lives: the resumed folder, else run_dir (used by hydra.run.dir).
+OmegaConf.register_new_resolver("hrl_run_dir", lambda resume, run_dir: resume or run_dir, replace=True)
+
+TRAIN_KEYS = ("tau", "envs", "total_steps", "seed", "mode", "alpha_bias", "bias_after", "lr", "manager_lr",
+              "manager_reward", "worker_sees_alpha", "flat_reward", "flat_alpha", "flat_alpha_schedule",
+              "log_every", "checkpoint_every")
+RUN_KEYS = ("run_dir", "resume", "overwrite")
+RUN_MARKERS = ("metrics.csv", "checkpoints", "config.yaml")  # a folder holding any of these holds a run
+
+
+def enable_compilation_cache() -> None:
+  """JAX's persistent compilation cache: a second run of the same shapes skips most compiling."""
+  import jax
+
+  path = os.environ.get("HRL_MJX_JAX_CACHE", os.path.expanduser("~/.cache/hrl_mjx/jax"))
+  jax.config.update("jax_compilation_cache_dir", path)
+  jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+  jax.config.update("jax_persistent_cache_min_entry_size_bytes", -1)
+
+
+class UsageError(ValueError):
+  """Bad input found before any compilation; main() prints it as one line and exits with code 2."""
+
+
+def build_configs(cfg: DictConfig):
+  """(TrainConfig, GraspConfig) from a composed config; UsageError naming the offending key."""
+  from hrl_mjx.config import ConfigError, TrainConfig
+  from hrl_mjx.envs.grasp import GraspConfig
+
+  raw = OmegaConf.to_container(cfg, resolve=True)
+  unknown = sorted(set(raw) - set(TRAIN_KEYS) - set(RUN_KEYS) - {"env", "algo", "experiment"})
+  if unknown:
+    raise UsageError(f"unknown key {unknown[0]!r}: allowed top-level keys are "
+                     f"{', '.join(sorted(TRAIN_KEYS + RUN_KEYS + ('env', 'algo')))}")
+  env_values = dict(raw["env"])
+  for key in ("object_x", "object_y", "home_hand"):
+    if key in env_values:
+      env_values[key] = tuple(env_values[key])
+  try:
+    env_cfg = GraspConfig(**env_values)
+  except TypeError as e:
+    raise UsageError(f"env: {e}") from None
+  except ValueError as e:
+    raise UsageError(str(e)) from None
+  values = {k: raw[k] for k in TRAIN_KEYS} | dict(raw["algo"]) | {"episode_length": env_cfg.episode_length}
+  try:
+    train_cfg = TrainConfig.from_dict(values)
+  except ConfigError as e:
+    raise UsageError(str(e)) from None
+  return train_cfg, env_cfg
+
+
+def holds_run(path: str) -> bool:
+  return os.path.isdir(path) and any(os.path.exists(os.path.join(path, m)) for m in RUN_MARKERS)
+
+
+def resolve_resume(cfg: DictConfig, overrides: list[str]) -> DictConfig:
+  """The saved config of the run to resume, with total_steps taken from the command line if given."""
+  folder = cfg.resume
+  if not os.path.isfile(os.path.join(folder, "config.yaml")):
+    raise UsageError(f"resume={folder!r} is invalid: must be a run folder holding config.yaml and checkpoints")
+  saved = OmegaConf.load(os.path.join(folder, "config.yaml"))
+  changed = {o.split("=", 1)[0].lstrip("+") for o in overrides} - {"resume"}
+  allowed = {"total_steps", "log_every", "checkpoint_every"}
+  if changed - allowed:
+    raise UsageError(f"{sorted(changed - allowed)[0]} cannot change on resume: allowed are {', '.join(sorted(allowed))}")
+  for key in changed:
+    saved[key] = cfg[key]
+  saved.resume = folder
+  saved.run_dir = folder
+  return saved
+
+
+def run(cfg: DictConfig | dict, run_dir: str | None = None, progress: bool = True) -> tuple[str, list[dict[str, Any]]]:
+  """Train as configured; returns the run folder and the metrics rows written this call.
+
+  `cfg` is a composed config (see configs/config.yaml; `hrl_mjx.train.compose(...)` builds one).
+  """
+  cfg = cfg if isinstance(cfg, DictConfig) else OmegaConf.create(cfg)
+  train_cfg, env_cfg = build_configs(cfg)
+  run_dir = run_dir or cfg.run_dir
+  resuming = bool(cfg.get("resume"))
+  if resuming:
+    if not os.path.isdir(os.path.join(run_dir, "checkpoints", "latest")):
+      raise UsageError(f"resume={run_dir!r} is invalid: it holds no checkpoint")
+  elif holds_run(run_dir) and not cfg.get("overwrite", False):
+    raise UsageError(f"run_dir={run_dir!r} already holds a run: pass resume={run_dir} to continue it, "
+                     "overwrite=true to train into it anyway, or another run_dir")
+
+  # Heavy imports only after the input is known to be good.
+  import jax
+
+  enable_compilation_cache()
+  import numpy as np
+  from tensorboardX import SummaryWriter
+  from tqdm.auto import tqdm
+
+  from hrl_mjx.checkpoint import Checkpointer
+  from hrl_mjx.envs import GraspEnv
+  from hrl_mjx.trainer import make_trainer
+
+  os.makedirs(run_dir, exist_ok=True)
+  OmegaConf.save(cfg, os.path.join(run_dir, "config.yaml"), resolve=True)
+  env = GraspEnv(env_cfg)
+  trainer = make_trainer(env, train_cfg)
+  state = jax.jit(trainer.init)(jax.random.PRNGKey(train_cfg.seed))
+  ckpt = Checkpointer(run_dir)
+  if resuming:
+    state, _ = ckpt.restore(state)
+  iteration = jax.jit(trainer.iteration, donate_argnums=0)
+  start = int(state.iteration)
+  total = train_cfg.num_iterations
+  per_iter = train_cfg.steps_per_iter
+
+  csv_path = os.path.join(run_dir, "metrics.csv")
+  writer = SummaryWriter(os.path.join(run_dir, "tb"))
+  rows, fields, episodes = [], None, 0.0
+  if resuming and os.path.exists(csv_path):
+    with open(csv_path) as f:
+      kept = [r for r in csv.DictReader(f) if int(r["iteration"]) <= start]
+    fields = list(kept[0]) if kept else None
+    with open(csv_path, "w", newline="") as f:  # drop rows logged after the checkpoint
+      if fields:
+        w = csv.DictWriter(f, fieldnames=fields)
+        w.writeheader()
+        w.writerows(kept)
+    episodes = float(kept[-1]["episodes"]) if kept else 0.0
+
+  bar = tqdm(total=total * per_iter, initial=start * per_iter, unit="step", unit_scale=True,
+             disable=not progress, dynamic_ncols=True, desc=f"{train_cfg.mode} tau={train_cfg.tau}")
+  last = time.perf_counter()
+  compile_s = None
+  try:
+    for it in range(start, total):
+      state, metrics = iteration(state)
+      metrics = jax.device_get(metrics)
+      now = time.perf_counter()
+      elapsed, last = now - last, now
+      if compile_s is None:
+        compile_s = elapsed
+      episodes += float(metrics["episodes"])
+      row = {"iteration": it + 1, "env_steps": (it + 1) * per_iter, "episodes": episodes,
+             "sps": per_iter / elapsed, "wall_s": elapsed}
+      row |= {k: float(v) for k, v in metrics.items() if k != "episodes"}
+      if not all(math.isfinite(row[k]) for k in row if k.endswith("_loss")):
+        raise FloatingPointError(f"non-finite loss at iteration {it + 1}; the last good checkpoint is kept")
+      if (it + 1) % train_cfg.log_every == 0 or it + 1 == total:
+        if fields is None:
+          fields = list(row)
+          with open(csv_path, "w", newline="") as f:
+            csv.DictWriter(f, fieldnames=fields).writeheader()
+        with open(csv_path, "a", newline="") as f:
+          csv.DictWriter(f, fieldnames=fields, extrasaction="ignore").writerow(row)
+        for k, v in row.items():
+          if k != "iteration" and np.isfinite(v):
+            writer.add_scalar(k, v, row["env_steps"])
+        rows.append(row)
+      if (it + 1) % train_cfg.checkpoint_every == 0 or it + 1 == total:
+        ckpt.save(it + 1, state, row)
+      bar.update(per_iter)
+      bar.set_postfix(sps=f"{row['sps']:,.0f}", ret=f"{row['episode_return']:.2f}",
+                      alpha=f"{row['alpha_mean']:.2f}", refresh=False)
+  finally:
+    bar.close()
+    writer.close()
+    ckpt.close()
+  if compile_s is not None and progress:
+    print(f"run folder: {run_dir}  (first iteration incl. compile: {compile_s:.1f} s)")
+  return run_dir, rows
+
+
+def compose(overrides: list[str] | None = None) -> DictConfig:
+  """The composed training config for the given command-line style overrides (for notebooks)."""
+  from hydra import compose as hydra_compose
+  from hydra import initialize_config_dir
+
+  with initialize_config_dir(config_dir=CONFIG_DIR, version_base=None):
+    cfg = hydra_compose("config", overrides=list(overrides or []), return_hydra_config=False)
+  return cfg
+
+
+@hydra.main(config_path=CONFIG_DIR, config_name="config", version_base=None)
+def main(cfg: DictConfig) -> None:
+  from hydra.core.hydra_config import HydraConfig
+
+  hc = HydraConfig.get()
+  try:
+    if cfg.resume:
+      cfg = resolve_resume(cfg, list(hc.overrides.task))
+    run(cfg, run_dir=hc.runtime.output_dir)
+  except UsageError as e:
+    print(f"error: {e}", file=sys.stderr)
+    sys.exit(2)
+
+
+if __name__ == "__main__":
+  main()

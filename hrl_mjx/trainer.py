@@ -1,0 +1,178 @@
+"""The hierarchical PPO/GAE trainer: one jit-compiled iteration = rollout + GAE + PPO for both levels.
+
+`make_trainer(env, cfg)` gives pure functions over a named `TrainState`; `train(key)` scans the
+iterations and is pure enough to vmap over seeds. The CLI (hrl_mjx.train) drives `iteration` from
+a Python loop that only logs and checkpoints.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, Callable
+
+import jax
+import jax.numpy as jnp
+import optax
+from brax.envs.base import Env
+from brax.training.acme import running_statistics
+from flax import struct
+
+from hrl_mjx.agents import networks, ppo
+from hrl_mjx.config import TrainConfig
+from hrl_mjx.rollout import EPISODE_FLAGS, ManagerBatch, Runner, WorkerBatch, init_runner, make_rollout, normalize, worker_input
+
+
+@struct.dataclass
+class TrainState:
+  """Everything a run needs to continue exactly: params, optimisers, normaliser, envs, RNG, counter."""
+
+  worker_params: Any
+  manager_params: Any
+  worker_opt: Any
+  manager_opt: Any
+  normalizer: running_statistics.RunningStatisticsState
+  runner: Runner
+  key: jax.Array
+  iteration: jax.Array
+
+
+@dataclasses.dataclass(frozen=True)
+class Trainer:
+  cfg: TrainConfig
+  env: Env
+  worker: networks.Level
+  manager: networks.Level | None
+  init: Callable[[jax.Array], TrainState]
+  iteration: Callable[[TrainState], tuple[TrainState, dict]]
+  rollout: Callable
+  evaluate: Callable  # (state, key, num_envs episodes in parallel) -> per-step WorkerBatch
+  train: Callable[[jax.Array], tuple[TrainState, dict]]
+
+
+def _optimizer(cfg: TrainConfig, lr: float):
+  return optax.chain(optax.clip_by_global_norm(cfg.max_grad_norm), optax.adam(lr))
+
+
+def _ppo_update(level: networks.Level, tx, cfg: TrainConfig, ent_coef: float, params, opt_state, batch: dict, key):
+  """PPO epochs over shuffled minibatches of a flat batch ([N, ...] arrays). Mean loss terms."""
+  n = batch["mask"].shape[0]
+  m = cfg.num_minibatches
+
+  def loss_fn(p, mb):
+    dist = level.dist(p, mb["obs"])
+    terms = ppo.ppo_loss(
+        level.log_prob(mb["action"], dist), mb["log_prob"], mb["advantage"], level.value(p, mb["obs"]),
+        mb["value"], mb["return"], level.entropy(dist), mb["mask"],
+        cfg.clip_eps, cfg.vf_coef, ent_coef, cfg.value_clip)
+    return terms.total_loss, terms
+
+  def minibatch_step(carry, mb):
+    p, o = carry
+    grads, terms = jax.grad(loss_fn, has_aux=True)(p, mb)
+    updates, o = tx.update(grads, o, p)
+    return (optax.apply_updates(p, updates), o), terms
+
+  def epoch(carry, k):
+    perm = jax.random.permutation(k, n)
+    mbs = jax.tree.map(lambda x: x[perm].reshape((m, n // m) + x.shape[1:]), batch)
+    return jax.lax.scan(minibatch_step, carry, mbs)
+
+  (params, opt_state), terms = jax.lax.scan(epoch, (params, opt_state), jax.random.split(key, cfg.epochs))
+  return params, opt_state, jax.tree.map(jnp.mean, terms)
+
+
+def _flat(x):
+  return x.reshape((-1,) + x.shape[2:])
+
+
+def _level_batch(level, params, obs, next_obs, action, log_prob, reward, termination, done, mask, gamma, cfg):
+  """GAE over [T, B] data, then flattened to [T*B, ...] for the PPO epochs."""
+  value = level.value(params, obs)
+  next_value = level.value(params, next_obs)
+  adv, ret = ppo.compute_gae(reward, value, next_value, termination, done, gamma, cfg.gae_lambda)
+  if cfg.normalize_advantage:
+    adv = ppo.normalize_advantages(adv, mask)
+  batch = {"obs": obs, "action": action, "log_prob": log_prob, "advantage": adv, "return": ret,
+           "value": value, "mask": mask}
+  return jax.tree.map(_flat, batch)
+
+
+def _stats_terms(prefix, terms: ppo.LossTerms) -> dict:
+  return {f"{prefix}_{k}": v for k, v in terms._asdict().items()}
+
+
+def episode_metrics(wb: WorkerBatch) -> dict:
+  """Means over the episodes that finished in this batch (NaN where none did)."""
+  done = wb.info["episode_done"].astype(jnp.float32)
+  count = done.sum()
+
+  def mean(x):
+    return jnp.where(count > 0, (x * done).sum() / jnp.maximum(count, 1.0), jnp.nan)
+
+  out = {"episodes": count, "episode_return": mean(wb.info["ep_task_return"]),
+         "episode_blended_return": mean(wb.info["ep_blended_return"])}
+  if "success" in wb.info:
+    out["success_rate"] = mean(wb.info["success"])  # success at the episode's last step: lifted and held
+  for i, k in enumerate(EPISODE_FLAGS):
+    out[f"{k}_rate"] = mean(wb.info["ep_flags"][..., i])
+  if "hand_object_dist" in wb.info:
+    out["hand_object_dist"] = ppo.masked_mean(wb.info["hand_object_dist"], wb.mask)
+  return out
+
+
+def make_trainer(env: Env, cfg: TrainConfig) -> Trainer:
+  obs_size = env.observation_size
+  worker = networks.make_worker(obs_size + int(cfg.sees_alpha), env.action_size, cfg.worker_hidden)
+  manager = networks.make_manager(obs_size, cfg.manager_hidden) if cfg.hierarchical else None
+  worker_tx = _optimizer(cfg, cfg.lr)
+  manager_tx = _optimizer(cfg, cfg.manager_lr)
+  rollout = make_rollout(env, cfg, worker, manager)
+
+  def init(key) -> TrainState:
+    k_env, k_w, k_m, key = jax.random.split(key, 4)
+    wp = worker.init(k_w)
+    mp = manager.init(k_m) if manager else {}
+    normalizer = running_statistics.init_state(jax.ShapeDtypeStruct((obs_size,), jnp.float32))
+    return TrainState(wp, mp, worker_tx.init(wp), manager_tx.init(mp) if manager else optax.EmptyState(),
+                      normalizer, init_runner(env, cfg, k_env), key, jnp.zeros((), jnp.int32))
+
+  def iteration(ts: TrainState):
+    key, k_roll, k_w, k_m = jax.random.split(ts.key, 4)
+    runner, wb, mb = rollout(ts.worker_params, ts.manager_params, ts.normalizer, ts.runner, k_roll)
+    normalizer = ts.normalizer
+    if cfg.normalize_obs:
+      normalizer = running_statistics.update(normalizer, wb.obs, weights=wb.mask)
+    norm = lambda x: normalize(cfg, normalizer, x)  # noqa: E731
+    w_batch = _level_batch(
+        worker, ts.worker_params, worker_input(cfg, norm(wb.obs), wb.alpha),
+        worker_input(cfg, norm(wb.next_obs), wb.alpha), wb.action, wb.log_prob, wb.reward,
+        wb.termination, wb.done, wb.mask, cfg.gamma, cfg)
+    wp, wo, w_terms = _ppo_update(worker, worker_tx, cfg, cfg.ent_coef, ts.worker_params, ts.worker_opt, w_batch, k_w)
+    metrics = episode_metrics(wb) | _stats_terms("worker", w_terms)
+    mp, mo = ts.manager_params, ts.manager_opt
+    if manager is not None:
+      m_batch = _level_batch(
+          manager, mp, norm(mb.obs), norm(mb.next_obs), mb.alpha, mb.log_prob, mb.reward,
+          mb.termination, mb.done, jnp.ones_like(mb.reward), cfg.manager_discount, cfg)
+      mp, mo, m_terms = _ppo_update(manager, manager_tx, cfg, cfg.manager_ent_coef, mp, mo, m_batch, k_m)
+      metrics |= _stats_terms("manager", m_terms)
+      metrics |= {"manager_return": mb.reward.mean()}
+    metrics |= {"alpha_mean": ppo.masked_mean(wb.alpha, wb.mask),
+                "alpha_std": jnp.sqrt(ppo.masked_mean((wb.alpha - ppo.masked_mean(wb.alpha, wb.mask)) ** 2, wb.mask))}
+    new = TrainState(wp, mp, wo, mo, normalizer, runner, key, ts.iteration + 1)
+    return new, metrics
+
+  def evaluate(ts: TrainState, key, num_envs: int):
+    """Deterministic episodes (policy means) from fresh resets: [episode_length, num_envs] batch."""
+    ecfg = dataclasses.replace(cfg, envs=num_envs)
+    erollout = make_rollout(env, ecfg, worker, manager)
+    runner = init_runner(env, ecfg, key)
+    _, wb, mb = erollout(ts.worker_params, ts.manager_params, ts.normalizer, runner, key,
+                         deterministic=True, windows=cfg.episode_length // cfg.tau)
+    return wb, mb
+
+  def train(key):
+    ts = init(key)
+    return jax.lax.scan(lambda s, _: iteration(s), ts, None, length=cfg.num_iterations)
+
+  return Trainer(cfg, env, worker, manager, init, iteration, rollout, evaluate, train)

@@ -1,0 +1,101 @@
+"""The CLI end to end, in subprocesses: train (and learn), evaluate, resume, multirun, bad input."""
+
+import csv
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from omegaconf import OmegaConf
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+TINY = ["tau=10", "envs=32", "env.episode_length=50", "algo.windows_per_iter=5", "lr=1e-3", "manager_lr=1e-3",
+        "algo.worker_hidden=[64,64]", "algo.manager_hidden=[16]", "checkpoint_every=5"]
+ITERS = 30
+STEPS_PER_ITER = 32 * 5 * 10
+
+
+def cli(module, *args, check=True):
+  proc = subprocess.run([sys.executable, "-m", module, *args], cwd=ROOT, capture_output=True, text=True, timeout=600)
+  if check and proc.returncode != 0:
+    raise AssertionError(f"{module} {' '.join(args)} exited {proc.returncode}:\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}")
+  return proc
+
+
+def read_csv(path):
+  with open(path) as f:
+    return list(csv.DictReader(f))
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+  run_dir = str(tmp_path_factory.mktemp("cli") / "run")
+  cli("hrl_mjx.train", *TINY, f"total_steps={ITERS * STEPS_PER_ITER}", f"run_dir={run_dir}")
+  return run_dir
+
+
+def test_train_writes_a_run_folder(trained):
+  assert OmegaConf.load(os.path.join(trained, "config.yaml")).tau == 10
+  rows = read_csv(os.path.join(trained, "metrics.csv"))
+  assert [int(r["iteration"]) for r in rows] == list(range(1, ITERS + 1))
+  for key in ("env_steps", "episodes", "episode_return", "alpha_mean", "alpha_std", "success_rate", "sps",
+              "worker_policy_loss", "worker_value_loss", "worker_approx_kl", "worker_entropy",
+              "manager_policy_loss", "manager_value_loss", "manager_approx_kl", "manager_entropy"):
+    assert key in rows[0], key
+  assert int(rows[-1]["env_steps"]) == ITERS * STEPS_PER_ITER
+  assert float(rows[-1]["episodes"]) == 32 * ITERS  # one 50-step episode per env per iteration
+  assert any(f.startswith("events.out.tfevents") for f in os.listdir(os.path.join(trained, "tb")))
+  assert os.listdir(os.path.join(trained, "checkpoints", "latest")) == [str(ITERS)]
+  assert len(os.listdir(os.path.join(trained, "checkpoints", "best"))) == 1
+
+
+def test_tiny_training_beats_the_random_policy_on_reach(trained):
+  """The first iteration runs the untrained (random-init, stochastic) policy: training must get closer."""
+  d = np.array([float(r["hand_object_dist"]) for r in read_csv(os.path.join(trained, "metrics.csv"))])
+  assert d[-5:].mean() < 0.85 * d[:2].mean(), d.round(3)
+
+
+def test_evaluate_writes_alpha_trace_and_summary(trained):
+  out = cli("hrl_mjx.evaluate", f"run_dir={trained}", "episodes=3").stdout
+  assert "success" in out and "reached" in out
+  rows = read_csv(os.path.join(trained, "eval", "alpha_trace.csv"))
+  assert list(rows[0]) == ["episode", "t", "alpha"] and len(rows) == 3 * 50
+  alpha = np.array([float(r["alpha"]) for r in rows]).reshape(3, 50)
+  assert np.all((alpha > 0) & (alpha < 1))
+  np.testing.assert_array_equal(alpha[:, :10], alpha[:, :1].repeat(10, 1))  # tau = 10 windows
+  summary = json.load(open(os.path.join(trained, "eval", "summary.json")))
+  assert summary["episodes"] == 3 and 0 <= summary["success_rate"] <= 1 and summary["step"] == ITERS
+
+
+def test_resume_continues_from_latest(trained):
+  cli("hrl_mjx.train", f"resume={trained}", f"total_steps={(ITERS + 2) * STEPS_PER_ITER}")
+  rows = read_csv(os.path.join(trained, "metrics.csv"))
+  assert [int(r["iteration"]) for r in rows] == list(range(1, ITERS + 3))
+  assert float(rows[-1]["episodes"]) == 32 * (ITERS + 2)
+  assert os.listdir(os.path.join(trained, "checkpoints", "latest")) == [str(ITERS + 2)]
+
+
+def test_multirun_one_folder_per_tau(tmp_path):
+  sweep = tmp_path / "sweep"
+  cli("hrl_mjx.train", "-m", "tau=5,10", "envs=4", "total_steps=0", f"run_dir={sweep}")
+  taus = sorted(OmegaConf.load(sweep / d / "config.yaml").tau for d in os.listdir(sweep) if (sweep / d).is_dir())
+  assert taus == [5, 10]
+
+
+@pytest.mark.parametrize("arg, key", [("tau=0", "tau"), ("tau=7", "tau"), ("mode=feudal", "mode"),
+                                      ("alpha_bias=1.5", "alpha_bias"), ("env.c2=-1", "env.c2"), ("lr=0", "lr")])
+def test_bad_input_one_line_exit_2(tmp_path, arg, key):
+  proc = cli("hrl_mjx.train", arg, f"run_dir={tmp_path / 'r'}", check=False)
+  assert proc.returncode == 2
+  lines = [line for line in proc.stderr.splitlines() if line.strip()]
+  assert len(lines) == 1 and key in lines[0] and "Traceback" not in proc.stderr
+  assert not (tmp_path / "r" / "config.yaml").exists()
+
+
+def test_existing_run_is_not_overwritten(trained):
+  before = open(os.path.join(trained, "metrics.csv")).read()
+  proc = cli("hrl_mjx.train", *TINY, f"run_dir={trained}", check=False)
+  assert proc.returncode == 2 and "already holds a run" in proc.stderr
+  assert open(os.path.join(trained, "metrics.csv")).read() == before

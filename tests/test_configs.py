@@ -1,0 +1,38 @@
+"""Every shipped config composes and turns into valid TrainConfig and GraspConfig objects."""
+
+import glob
+import os
+
+import pytest
+
+from hrl_mjx.train import CONFIG_DIR, build_configs, compose
+
+
+def group_options(group):
+  return sorted(os.path.splitext(os.path.basename(p))[0] for p in glob.glob(os.path.join(CONFIG_DIR, group, "*.yaml")))
+
+
+def test_default_config_is_the_documented_one():
+  train_cfg, env_cfg = build_configs(compose())
+  assert train_cfg.tau == 20 and train_cfg.envs == 512 and train_cfg.mode == "hierarchical"
+  assert env_cfg.episode_length == 500 and train_cfg.episode_length == 500
+
+
+@pytest.mark.parametrize("group", ["env", "algo", "experiment"])
+def test_every_group_option_composes(group):
+  for option in group_options(group):
+    train_cfg, env_cfg = build_configs(compose([f"{group}={option}"]))
+    assert train_cfg.episode_length == env_cfg.episode_length
+
+
+def test_yaml_keys_match_the_dataclasses():
+  """A key added to a dataclass but not to the yaml (or the other way round) is caught here."""
+  import dataclasses
+
+  from hrl_mjx.config import TrainConfig
+  from hrl_mjx.envs.grasp import GraspConfig
+  from hrl_mjx.train import TRAIN_KEYS
+
+  cfg = compose()
+  assert set(cfg.env) == {f.name for f in dataclasses.fields(GraspConfig)}
+  assert set(cfg.algo) | set(TRAIN_KEYS) | {"episode_length"} == {f.name for f in dataclasses.fields(TrainConfig)}

@@ -1,0 +1,91 @@
+"""GAE (eq. 11) against a plain Python loop; the PPO loss (eq. 14) against values worked out by hand."""
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from hrl_mjx.agents import networks, ppo
+
+
+def gae_reference(rewards, values, next_values, terminations, dones, gamma, lam):
+  """Plain Python loop, one env at a time (CleanRL's test style)."""
+  T, B = rewards.shape
+  adv = np.zeros((T, B))
+  for b in range(B):
+    last = 0.0
+    for t in reversed(range(T)):
+      delta = rewards[t, b] + gamma * next_values[t, b] * (1 - terminations[t, b]) - values[t, b]
+      last = delta + gamma * lam * (1 - dones[t, b]) * last
+      adv[t, b] = last
+  return adv, adv + values
+
+
+def test_gae_matches_python_loop():
+  rng = np.random.default_rng(0)
+  T, B = 12, 5
+  rewards, values, next_values = (rng.normal(size=(T, B)) for _ in range(3))
+  terminations = (rng.random((T, B)) < 0.1).astype(np.float32)
+  timeouts = (rng.random((T, B)) < 0.1).astype(np.float32)
+  dones = np.maximum(terminations, timeouts)
+  adv, ret = ppo.compute_gae(*(jnp.asarray(x, jnp.float32) for x in (rewards, values, next_values, terminations, dones)),
+                             gamma=0.97, lam=0.9)
+  ref_adv, ref_ret = gae_reference(rewards, values, next_values, terminations, dones, 0.97, 0.9)
+  np.testing.assert_allclose(adv, ref_adv, rtol=1e-5, atol=1e-5)
+  np.testing.assert_allclose(ret, ref_ret, rtol=1e-5, atol=1e-5)
+
+
+def test_gae_bootstraps_timeouts_but_not_terminations():
+  ones = jnp.ones((1, 2))
+  # Env 0 times out (bootstrap from V(s') = 10), env 1 terminates (no bootstrap).
+  adv, _ = ppo.compute_gae(ones, jnp.zeros((1, 2)), 10 * ones, jnp.array([[0.0, 1.0]]), ones, 0.5, 0.9)
+  np.testing.assert_allclose(adv, [[1 + 0.5 * 10, 1.0]])
+
+
+def test_gae_two_steps_by_hand():
+  # T=2, one env, no dones: delta1 = 1 + 0.5*3 - 2 = 0.5, delta0 = 0 + 0.5*2 - 1 = 0, A0 = 0 + 0.5*0.8*0.5
+  adv, ret = ppo.compute_gae(jnp.array([[0.0], [1.0]]), jnp.array([[1.0], [2.0]]), jnp.array([[2.0], [3.0]]),
+                             jnp.zeros((2, 1)), jnp.zeros((2, 1)), 0.5, 0.8)
+  np.testing.assert_allclose(adv[:, 0], [0.2, 0.5], rtol=1e-6)
+  np.testing.assert_allclose(ret[:, 0], [1.2, 2.5], rtol=1e-6)
+
+
+def test_ppo_loss_by_hand():
+  # ratios e^0.5 = 1.6487 (clipped to 1.2 for A = +1) and e^-0.5 = 0.6065 (clipped to 0.8 for A = -1:
+  # min(-0.6065, -0.8) = -0.8); the third entry is masked out.
+  log_prob = jnp.array([0.5, -0.5, 3.0])
+  old = jnp.zeros(3)
+  adv = jnp.array([1.0, -1.0, 100.0])
+  value, returns = jnp.array([1.0, 2.0, 0.0]), jnp.array([0.0, 0.0, 50.0])
+  entropy, mask = jnp.array([1.0, 3.0, 9.0]), jnp.array([1.0, 1.0, 0.0])
+  t = ppo.ppo_loss(log_prob, old, adv, value, value, returns, entropy, mask, clip_eps=0.2, vf_coef=0.5, ent_coef=0.1)
+  policy = -(1.2 + -0.8) / 2
+  value_loss = 0.5 * (1.0 + 4.0) / 2
+  assert float(t.policy_loss) == pytest.approx(policy, abs=1e-6)
+  assert float(t.value_loss) == pytest.approx(value_loss, abs=1e-6)
+  assert float(t.entropy) == pytest.approx(2.0)
+  assert float(t.total_loss) == pytest.approx(policy + 0.5 * value_loss - 0.1 * 2.0, abs=1e-6)
+  assert float(t.clip_frac) == pytest.approx(1.0)
+  kl = ((np.exp(0.5) - 1 - 0.5) + (np.exp(-0.5) - 1 + 0.5)) / 2
+  assert float(t.approx_kl) == pytest.approx(kl, rel=1e-5)
+
+
+def test_value_clipping_by_hand():
+  # old 0, new 1, return 3, clip 0.5: max((1-3)^2, (0.5-3)^2) = 6.25
+  t = ppo.ppo_loss(jnp.zeros(1), jnp.zeros(1), jnp.zeros(1), jnp.ones(1), jnp.zeros(1), jnp.full(1, 3.0),
+                   jnp.zeros(1), jnp.ones(1), 0.2, 1.0, 0.0, value_clip=0.5)
+  assert float(t.value_loss) == pytest.approx(0.5 * 6.25)
+
+
+def test_beta_log_prob_and_entropy_match_scipy():
+  from scipy import stats
+  a, b, x = jnp.array([1.5, 3.0]), jnp.array([2.5, 1.2]), jnp.array([0.3, 0.9])
+  np.testing.assert_allclose(networks.beta_log_prob(x, a, b), stats.beta.logpdf(x, a, b), rtol=1e-5)
+  np.testing.assert_allclose(networks.beta_entropy(a, b), stats.beta.entropy(a, b), rtol=1e-5)
+
+
+def test_gaussian_log_prob_matches_scipy():
+  from scipy import stats
+  mean, log_std, x = jnp.array([[0.1, -0.2]]), jnp.array([[-0.5, 0.3]]), jnp.array([[0.4, 0.0]])
+  expected = stats.norm.logpdf(x, mean, np.exp(log_std)).sum(-1)
+  np.testing.assert_allclose(networks.gaussian_log_prob(x, mean, log_std), expected, rtol=1e-5)
+  np.testing.assert_allclose(networks.gaussian_entropy(log_std), stats.norm.entropy(0, np.exp(log_std)).sum(-1), rtol=1e-5)

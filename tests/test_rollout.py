@@ -1,0 +1,116 @@
+"""The rollout nest: manager decisions only at multiples of tau, alpha constant in each window,
+eq. 17 exactly, and episodes that end inside a window masked and reset at the next boundary."""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from hrl_mjx import rewards
+from hrl_mjx.config import TrainConfig
+from hrl_mjx.rollout import init_runner
+from hrl_mjx.trainer import make_trainer
+
+from toy_env import CountingEnv
+
+TAU = 5
+
+
+def toy_rollout(mode="flat", windows=4, **kw):
+  # env 0 terminates after 7 steps (inside window 2), env 1 never, env 2 after 10 (a window end).
+  env = CountingEnv([7.0, 0.0, 10.0, 0.0])
+  cfg = TrainConfig(tau=TAU, envs=4, episode_length=20, windows_per_iter=windows, num_minibatches=1,
+                    mode=mode, worker_hidden=(8,), manager_hidden=(8,), normalize_obs=False, **kw)
+  trainer = make_trainer(env, cfg)
+  ts = trainer.init(jax.random.PRNGKey(0))
+  # Pin each env's termination step: reset keys carry the env index (see CountingEnv.reset).
+  keys = jnp.stack([jnp.array([i, 0], jnp.uint32) for i in range(4)])
+  runner = init_runner(env, cfg, jax.random.PRNGKey(0)).replace(env_state=jax.vmap(env.reset)(keys))
+  rollout = jax.jit(trainer.rollout, static_argnames=("deterministic", "windows"))
+  _, wb, mb = rollout(ts.worker_params, ts.manager_params, ts.normalizer, runner, jax.random.PRNGKey(1))
+  return cfg, wb, mb
+
+
+def test_episode_ending_inside_window_is_masked_then_reset_at_boundary():
+  _, wb, _ = toy_rollout()
+  counts = np.asarray(wb.obs[:, :, 0])  # steps since reset, seen at each step's start
+  mask = np.asarray(wb.mask)
+  # env 0: live for steps 0..6, terminates at step 6 (7th step), frozen at 7, 8, 9, reset at 10.
+  np.testing.assert_array_equal(mask[:10, 0], [1] * 7 + [0] * 3)
+  np.testing.assert_array_equal(counts[:10, 0], [0, 1, 2, 3, 4, 5, 6, 7, 7, 7])
+  assert counts[10, 0] == 0 and mask[10, 0] == 1  # a fresh episode from the next window
+  assert np.asarray(wb.termination)[6, 0] == 1 and np.asarray(wb.done)[6, 0] == 1
+  np.testing.assert_array_equal(np.asarray(wb.done)[7:10, 0], 1)  # masked steps cut the GAE recursion
+  # env 2 terminates exactly at a window end: nothing masked, reset at step 10.
+  np.testing.assert_array_equal(mask[:10, 2], 1)
+  assert counts[10, 2] == 0 and np.asarray(wb.termination)[9, 2] == 1
+  # env 1 never terminates but times out at episode_length = 20 (the end of window 4).
+  np.testing.assert_array_equal(counts[:, 1], np.arange(20))
+  assert np.asarray(wb.done)[19, 1] == 1 and np.asarray(wb.termination)[19, 1] == 0
+  # A frozen env collects no reward.
+  assert np.asarray(wb.reward)[7:10, 0].sum() == 0
+
+
+def test_manager_acts_only_at_multiples_of_tau():
+  _, wb, mb = toy_rollout(mode="hierarchical")
+  alpha = np.asarray(wb.alpha).reshape(4, TAU, 4)
+  assert mb.alpha.shape == (4, 4)  # one decision per window per env
+  np.testing.assert_array_equal(alpha, np.broadcast_to(alpha[:, :1], alpha.shape))  # constant in a window
+  np.testing.assert_allclose(alpha[:, 0], np.asarray(mb.alpha), rtol=1e-6)  # the manager's own sample
+  assert len(np.unique(np.asarray(mb.alpha))) == mb.alpha.size  # a fresh sample each decision
+  np.testing.assert_array_equal(np.asarray(mb.obs), np.asarray(wb.obs)[::TAU])  # decided at t = 0, tau, 2tau...
+  # The window reward sums its live steps' rewards; env 0's window 2 has 2 live steps.
+  np.testing.assert_allclose(np.asarray(mb.reward)[1], [2, 5, 5, 5])
+
+
+def test_manager_reward_blended_sums_eq17():
+  _, wb, mb = toy_rollout(mode="hierarchical", manager_reward="blended")
+  blended = (np.asarray(wb.reward) * np.asarray(wb.mask)).reshape(4, TAU, 4).sum(1)
+  np.testing.assert_allclose(np.asarray(mb.reward), blended, rtol=1e-6)
+
+
+def test_bias_applies_after_n_env_steps():
+  _, wb, mb = toy_rollout(mode="hierarchical", alpha_bias=0.5, bias_after=10)
+  alpha = np.asarray(wb.alpha)
+  raw = np.repeat(np.asarray(mb.alpha), TAU, axis=0)
+  np.testing.assert_allclose(alpha[:10, 1], raw[:10, 1], rtol=1e-6)
+  np.testing.assert_allclose(alpha[10:, 1], np.maximum(raw[10:, 1] - 0.5, 0), rtol=1e-6)
+
+
+@pytest.mark.parametrize("schedule, expected", [("constant", lambda t: np.full_like(t, 0.3)),
+                                                ("linear", lambda t: 1 - t / 20)])
+def test_flat_alpha_schedules(schedule, expected):
+  _, wb, _ = toy_rollout(flat_reward="blended", flat_alpha=0.3, flat_alpha_schedule=schedule)
+  t = np.asarray(wb.obs[:, 1, 0])  # env 1 never terminates: t = step index
+  np.testing.assert_allclose(np.asarray(wb.alpha)[:, 1], expected(t), rtol=1e-6)
+  np.testing.assert_allclose(np.asarray(wb.reward)[:, 1], rewards.blend_rewards(expected(t), -1.0, 1.0), rtol=1e-6)
+
+
+def test_grasp_rollout_reward_is_eq17_exactly(env):
+  cfg = TrainConfig(tau=TAU, envs=4, windows_per_iter=2, num_minibatches=1, worker_hidden=(16,), manager_hidden=(8,))
+  trainer = make_trainer(env, cfg)
+  ts = jax.jit(trainer.init)(jax.random.PRNGKey(0))
+  _, wb, mb = jax.jit(trainer.rollout)(ts.worker_params, ts.manager_params, ts.normalizer, ts.runner, jax.random.PRNGKey(2))
+  sub = np.asarray(wb.info["subtask_rewards"])
+  alpha = np.asarray(wb.alpha)
+  # Equal up to float rounding (XLA may fuse the multiply-adds).
+  np.testing.assert_allclose(np.asarray(wb.reward), np.asarray(rewards.blend_rewards(alpha, sub[..., 0], sub[..., 1])),
+                             rtol=1e-6, atol=1e-7)
+  np.testing.assert_allclose(sub[..., 0], -np.asarray(wb.info["hand_object_dist"]), rtol=1e-6)
+  assert np.all((alpha > 0) & (alpha < 1))
+  np.testing.assert_array_equal(alpha.reshape(2, TAU, 4), np.broadcast_to(alpha.reshape(2, TAU, 4)[:, :1], (2, TAU, 4)))
+
+
+def test_flat_mode_trains_any_brax_env():
+  env = CountingEnv([0.0, 0.0, 0.0, 0.0])
+  cfg = TrainConfig(tau=TAU, envs=4, episode_length=20, windows_per_iter=4, num_minibatches=2, mode="flat",
+                    worker_hidden=(8,))
+  trainer = make_trainer(env, cfg)
+  ts = trainer.init(jax.random.PRNGKey(0))
+  ts2, metrics = jax.jit(trainer.iteration)(ts)
+  assert int(ts2.iteration) == 1 and float(metrics["episodes"]) == 4
+  assert float(metrics["episode_return"]) == 20.0  # 20 steps of reward 1
+  changed = jax.tree.map(lambda a, b: bool(jnp.any(a != b)), ts.worker_params, ts2.worker_params)
+  assert all(jax.tree.leaves(changed))
