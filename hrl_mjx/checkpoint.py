@@ -41,18 +41,16 @@ class Checkpointer:
         options=ocp.CheckpointManagerOptions(
             max_to_keep=1, enable_async_checkpointing=False, create=True,
             best_fn=lambda m: m[best_metric], best_mode="max"))
+    step = self.best.best_step()
+    self._best_value = self.best.metrics(step)[best_metric] if step is not None else -math.inf
 
   def save(self, step: int, state, metrics: dict | None = None) -> None:
     state = _drop_empty(state)
     self.latest.save(step, args=ocp.args.StandardSave(state), force=True)
     value = (metrics or {}).get(self.best_metric)
-    if value is not None and math.isfinite(value):
-      best = self.best.best_step()
-      if best is None or value > self._best_value:
-        self.best.save(step, args=ocp.args.StandardSave(state), metrics={self.best_metric: float(value)}, force=True)
-        self._best_value = float(value)
-
-  _best_value = -math.inf
+    if value is not None and math.isfinite(value) and value > self._best_value:
+      self.best.save(step, args=ocp.args.StandardSave(state), metrics={self.best_metric: float(value)}, force=True)
+      self._best_value = float(value)
 
   def latest_step(self) -> int | None:
     return self.latest.latest_step()
@@ -69,7 +67,8 @@ class Checkpointer:
       return jax.tree.map(lambda empty, r: empty if r is None else r, like, restored,
                           is_leaf=lambda x: x is None), step
     except Exception as e:  # orbax raises several types for truncated or foreign files
-      raise CheckpointError(f"checkpoint {mgr.directory}/{step} cannot be loaded: {type(e).__name__}: {e}") from e
+      first = str(e).strip().splitlines()[0][:200] if str(e).strip() else ""
+      raise CheckpointError(f"checkpoint {mgr.directory}/{step} cannot be loaded ({type(e).__name__}: {first})") from e
 
   def close(self):
     self.latest.close()

@@ -9,7 +9,9 @@ from __future__ import annotations
 import csv
 import math
 import os
+import signal
 import sys
+import threading
 import time
 from typing import Any
 
@@ -35,6 +37,32 @@ def enable_compilation_cache() -> None:
   jax.config.update("jax_compilation_cache_dir", path)
   jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
   jax.config.update("jax_persistent_cache_min_entry_size_bytes", -1)
+
+
+class TrainingDiverged(RuntimeError):
+  """A non-finite loss or parameter; main() prints it as one line and exits with code 3."""
+
+
+class _StopOnSignal:
+  """SIGINT/SIGTERM ask the loop to finish the current iteration, checkpoint and stop; a second
+  signal interrupts at once."""
+
+  def __init__(self):
+    self.signum = 0
+    self._old = {}
+    if threading.current_thread() is threading.main_thread():
+      for sig in (signal.SIGINT, signal.SIGTERM):
+        self._old[sig] = signal.signal(sig, self._handle)
+
+  def _handle(self, signum, frame):
+    if self.signum:
+      raise KeyboardInterrupt
+    self.signum = signum
+
+  def restore(self):
+    for sig, handler in self._old.items():
+      signal.signal(sig, handler)
+    self._old = {}
 
 
 class UsageError(ValueError):
@@ -145,10 +173,12 @@ def run(cfg: DictConfig | dict, run_dir: str | None = None, progress: bool = Tru
         w.writerows(kept)
     episodes = float(kept[-1]["episodes"]) if kept else 0.0
 
+  stop = _StopOnSignal()
   bar = tqdm(total=total * per_iter, initial=start * per_iter, unit="step", unit_scale=True,
              disable=not progress, dynamic_ncols=True, desc=f"{train_cfg.mode} tau={train_cfg.tau}")
   last = time.perf_counter()
   compile_s = None
+  saved_at = start if resuming else None
   try:
     for it in range(start, total):
       state, metrics = iteration(state)
@@ -161,8 +191,11 @@ def run(cfg: DictConfig | dict, run_dir: str | None = None, progress: bool = Tru
       row = {"iteration": it + 1, "env_steps": (it + 1) * per_iter, "episodes": episodes,
              "sps": per_iter / elapsed, "wall_s": elapsed}
       row |= {k: float(v) for k, v in metrics.items() if k != "episodes"}
-      if not all(math.isfinite(row[k]) for k in row if k.endswith("_loss")):
-        raise FloatingPointError(f"non-finite loss at iteration {it + 1}; the last good checkpoint is kept")
+      bad = [k for k in row if k.endswith("_loss") and not math.isfinite(row[k])]
+      bad += ["parameters"] if row["params_finite"] != 1.0 else []
+      if bad:
+        kept_msg = f"the last good checkpoint (iteration {saved_at}) is kept" if saved_at else "no checkpoint was written yet"
+        raise TrainingDiverged(f"non-finite {bad[0]} at iteration {it + 1}: training stopped; {kept_msg} in {run_dir}")
       if (it + 1) % train_cfg.log_every == 0 or it + 1 == total:
         if fields is None:
           fields = list(row)
@@ -174,12 +207,19 @@ def run(cfg: DictConfig | dict, run_dir: str | None = None, progress: bool = Tru
           if k != "iteration" and np.isfinite(v):
             writer.add_scalar(k, v, row["env_steps"])
         rows.append(row)
-      if (it + 1) % train_cfg.checkpoint_every == 0 or it + 1 == total:
+      if (it + 1) % train_cfg.checkpoint_every == 0 or it + 1 == total or stop.signum:
         ckpt.save(it + 1, state, row)
+        saved_at = it + 1
       bar.update(per_iter)
       bar.set_postfix(sps=f"{row['sps']:,.0f}", ret=f"{row['episode_return']:.2f}",
                       alpha=f"{row['alpha_mean']:.2f}", refresh=False)
+      if stop.signum:
+        bar.close()
+        print(f"stopped by signal {stop.signum} after iteration {it + 1}: checkpoint written; "
+              f"continue with: python -m hrl_mjx.train resume={run_dir}", file=sys.stderr)
+        break
   finally:
+    stop.restore()
     bar.close()
     writer.close()
     ckpt.close()
@@ -198,19 +238,53 @@ def compose(overrides: list[str] | None = None) -> DictConfig:
   return cfg
 
 
+def check_override_keys(argv: list[str]) -> None:
+  """Refuse a mistyped key on the command line with one line and exit code 2, before Hydra would
+  print its own multi-line error: every `key=value` must name a key of the default config."""
+  base = compose()
+  groups = {"env", "algo", "experiment"}
+  for arg in argv:
+    if arg.startswith("-") or "=" not in arg:
+      continue
+    key = arg.split("=", 1)[0]
+    if key.startswith(("+", "~", "hydra")) or key in groups:
+      continue
+    if OmegaConf.select(base, key, default=_MISSING) is _MISSING:
+      parent = key.rsplit(".", 1)[0] if "." in key else None
+      node = OmegaConf.select(base, parent) if parent else base
+      allowed = ", ".join(sorted(str(k) for k in node)) if isinstance(node, DictConfig) else "none"
+      print(f"error: unknown key {key!r}: allowed keys{' of ' + parent if parent else ''} are {allowed}", file=sys.stderr)
+      sys.exit(2)
+
+
+_MISSING = object()
+
+
 @hydra.main(config_path=CONFIG_DIR, config_name="config", version_base=None)
 def main(cfg: DictConfig) -> None:
   from hydra.core.hydra_config import HydraConfig
+
+  from hrl_mjx.checkpoint import CheckpointError
 
   hc = HydraConfig.get()
   try:
     if cfg.resume:
       cfg = resolve_resume(cfg, list(hc.overrides.task))
     run(cfg, run_dir=hc.runtime.output_dir)
-  except UsageError as e:
-    print(f"error: {e}", file=sys.stderr)
-    sys.exit(2)
+  except (UsageError, CheckpointError) as e:
+    _fail(e, 2)
+  except TrainingDiverged as e:
+    _fail(e, 3)
+
+
+def _fail(error: Exception, code: int) -> None:
+  """One line on stderr, then exit at once: orbax's and tensorstore's background threads can print
+  tracebacks while the interpreter tears down after a failed restore."""
+  print(f"error: {error}", file=sys.stderr, flush=True)
+  sys.stdout.flush()
+  os._exit(code)
 
 
 if __name__ == "__main__":
+  check_override_keys(sys.argv[1:])
   main()

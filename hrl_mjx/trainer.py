@@ -50,7 +50,10 @@ class Trainer:
 
 
 def _optimizer(cfg: TrainConfig, lr: float):
-  return optax.chain(optax.clip_by_global_norm(cfg.max_grad_norm), optax.adam(lr))
+  # The learning rate lives in the optimiser state rather than in the compiled program, so runs that
+  # differ only in lr share one compilation (and a sweep can vmap over it).
+  return optax.chain(optax.clip_by_global_norm(cfg.max_grad_norm),
+                     optax.inject_hyperparams(optax.adam)(learning_rate=lr))
 
 
 def _ppo_update(level: networks.Level, tx, cfg: TrainConfig, ent_coef: float, params, opt_state, batch: dict, key):
@@ -159,6 +162,8 @@ def make_trainer(env: Env, cfg: TrainConfig) -> Trainer:
       metrics |= {"manager_return": mb.reward.mean()}
     metrics |= {"alpha_mean": ppo.masked_mean(wb.alpha, wb.mask),
                 "alpha_std": jnp.sqrt(ppo.masked_mean((wb.alpha - ppo.masked_mean(wb.alpha, wb.mask)) ** 2, wb.mask))}
+    finite = jax.tree.map(lambda x: jnp.all(jnp.isfinite(x)), (wp, mp))
+    metrics |= {"params_finite": jnp.all(jnp.stack(jax.tree.leaves(finite))).astype(jnp.float32)}
     new = TrainState(wp, mp, wo, mo, normalizer, runner, key, ts.iteration + 1)
     return new, metrics
 

@@ -33,3 +33,13 @@ def batch_reset(env):
 @pytest.fixture(scope="session")
 def batch_step(env):
   return jax.jit(jax.vmap(env.step))
+
+
+@pytest.fixture(scope="session")
+def trained(tmp_path_factory):
+  """A tiny CLI training run shared by the CLI and reliability tests (read-only for them)."""
+  from cli_utils import ITERS, train
+
+  run_dir = str(tmp_path_factory.mktemp("cli") / "run")
+  train(run_dir, ITERS)
+  return run_dir

@@ -1,39 +1,14 @@
 """The CLI end to end, in subprocesses: train (and learn), evaluate, resume, multirun, bad input."""
 
-import csv
 import json
 import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 from omegaconf import OmegaConf
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-TINY = ["tau=10", "envs=32", "env.episode_length=50", "algo.windows_per_iter=5", "lr=1e-3", "manager_lr=1e-3",
-        "algo.worker_hidden=[64,64]", "algo.manager_hidden=[16]", "checkpoint_every=5"]
-ITERS = 30
-STEPS_PER_ITER = 32 * 5 * 10
-
-
-def cli(module, *args, check=True):
-  proc = subprocess.run([sys.executable, "-m", module, *args], cwd=ROOT, capture_output=True, text=True, timeout=600)
-  if check and proc.returncode != 0:
-    raise AssertionError(f"{module} {' '.join(args)} exited {proc.returncode}:\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}")
-  return proc
-
-
-def read_csv(path):
-  with open(path) as f:
-    return list(csv.DictReader(f))
-
-
-@pytest.fixture(scope="module")
-def trained(tmp_path_factory):
-  run_dir = str(tmp_path_factory.mktemp("cli") / "run")
-  cli("hrl_mjx.train", *TINY, f"total_steps={ITERS * STEPS_PER_ITER}", f"run_dir={run_dir}")
-  return run_dir
+from cli_utils import ITERS, STEPS_PER_ITER, TINY, cli, read_csv, train
+from hrl_mjx.train import UsageError, build_configs, compose
 
 
 def test_train_writes_a_run_folder(trained):
@@ -77,21 +52,31 @@ def test_resume_continues_from_latest(trained):
   assert os.listdir(os.path.join(trained, "checkpoints", "latest")) == [str(ITERS + 2)]
 
 
-def test_multirun_one_folder_per_tau(tmp_path):
+def test_multirun_one_folder_per_job_and_seeds_differ(trained, tmp_path):
+  """`-m` sweeps a key into RUN_DIR/<job>; seed 0 reproduces the trained run, seed 1 does not."""
   sweep = tmp_path / "sweep"
-  cli("hrl_mjx.train", "-m", "tau=5,10", "envs=4", "total_steps=0", f"run_dir={sweep}")
-  taus = sorted(OmegaConf.load(sweep / d / "config.yaml").tau for d in os.listdir(sweep) if (sweep / d).is_dir())
-  assert taus == [5, 10]
+  cli("hrl_mjx.train", "-m", "seed=0,1", *TINY, f"total_steps={STEPS_PER_ITER}", f"run_dir={sweep}")
+  seeds = {OmegaConf.load(sweep / d / "config.yaml").seed: sweep / d for d in os.listdir(sweep)}
+  assert sorted(seeds) == [0, 1]
+  first = {k: v for k, v in read_csv(os.path.join(trained, "metrics.csv"))[0].items() if k not in ("sps", "wall_s")}
+  rows = {s: {k: v for k, v in read_csv(d / "metrics.csv")[0].items() if k not in ("sps", "wall_s")} for s, d in seeds.items()}
+  assert rows[0] == first and rows[1] != first
 
 
 @pytest.mark.parametrize("arg, key", [("tau=0", "tau"), ("tau=7", "tau"), ("mode=feudal", "mode"),
-                                      ("alpha_bias=1.5", "alpha_bias"), ("env.c2=-1", "env.c2"), ("lr=0", "lr")])
-def test_bad_input_one_line_exit_2(tmp_path, arg, key):
-  proc = cli("hrl_mjx.train", arg, f"run_dir={tmp_path / 'r'}", check=False)
+                                      ("alpha_bias=1.5", "alpha_bias"), ("env.c2=-1", "env.c2"), ("lr=0", "lr"),
+                                      ("algo.num_minibatches=3", "num_minibatches"), ("envs=0", "envs")])
+def test_bad_values_name_the_key(arg, key):
+  with pytest.raises(UsageError, match=key):
+    build_configs(compose([arg]))
+
+
+def test_bad_input_one_line_exit_2(tmp_path):
+  proc = cli("hrl_mjx.train", "tau=0", f"run_dir={tmp_path / 'r'}", check=False)
   assert proc.returncode == 2
   lines = [line for line in proc.stderr.splitlines() if line.strip()]
-  assert len(lines) == 1 and key in lines[0] and "Traceback" not in proc.stderr
-  assert not (tmp_path / "r" / "config.yaml").exists()
+  assert len(lines) == 1 and "tau" in lines[0] and "Traceback" not in proc.stderr
+  assert not (tmp_path / "r").exists()
 
 
 def test_existing_run_is_not_overwritten(trained):

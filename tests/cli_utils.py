@@ -1,0 +1,32 @@
+"""Subprocess helpers and the tiny CLI config that the CLI and reliability tests share.
+
+Every training subprocess uses TINY (only total_steps, run_dir, seed and lr vary, none of which
+changes the compiled program), so after the first run the rest load it from the persistent cache.
+"""
+
+import csv
+import os
+import subprocess
+import sys
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+TINY = ["tau=10", "envs=32", "env.episode_length=50", "algo.windows_per_iter=5", "lr=1e-3", "manager_lr=1e-3",
+        "algo.worker_hidden=[64,64]", "algo.manager_hidden=[16]", "checkpoint_every=5"]
+ITERS = 30  # iterations of the shared trained run
+STEPS_PER_ITER = 32 * 5 * 10
+
+
+def cli(module, *args, check=True):
+  proc = subprocess.run([sys.executable, "-m", module, *args], cwd=ROOT, capture_output=True, text=True, timeout=600)
+  if check and proc.returncode != 0:
+    raise AssertionError(f"{module} {' '.join(args)} exited {proc.returncode}:\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}")
+  return proc
+
+
+def train(run_dir, iters, *extra, check=True):
+  return cli("hrl_mjx.train", *TINY, f"total_steps={iters * STEPS_PER_ITER}", f"run_dir={run_dir}", *extra, check=check)
+
+
+def read_csv(path):
+  with open(path) as f:
+    return list(csv.DictReader(f))

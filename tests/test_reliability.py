@@ -1,0 +1,118 @@
+"""Reliability (issue 8): exact resume, determinism, SIGTERM, damaged checkpoints, divergence.
+
+All runs use test_cli's TINY config, so they share its compilation through the persistent cache.
+"""
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import orbax.checkpoint as ocp
+import pytest
+
+from cli_utils import ROOT, STEPS_PER_ITER, TINY, cli, read_csv, train
+
+TIMING = {"sps", "wall_s"}
+
+
+def rows_without_timing(run_dir):
+  return [{k: v for k, v in r.items() if k not in TIMING} for r in read_csv(os.path.join(run_dir, "metrics.csv"))]
+
+
+def params(run_dir, step):
+  tree = ocp.StandardCheckpointer().restore(os.path.join(run_dir, "checkpoints", "latest", str(step), "default"))
+  return tree["worker_params"], tree["manager_params"], tree["normalizer"]
+
+
+@pytest.fixture(scope="module")
+def full_run(tmp_path_factory):
+  run_dir = str(tmp_path_factory.mktemp("rel") / "full")
+  train(run_dir, 4)
+  return run_dir
+
+
+def assert_trees_equal(a, b):
+  import jax
+  la, lb = jax.tree.leaves(a), jax.tree.leaves(b)
+  assert len(la) == len(lb) and len(la) > 0
+  for x, y in zip(la, lb):
+    np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+
+
+def test_resume_is_bit_exact(full_run, tmp_path):
+  half = str(tmp_path / "half")
+  train(half, 2)
+  cli("hrl_mjx.train", f"resume={half}", f"total_steps={4 * STEPS_PER_ITER}")
+  assert rows_without_timing(half) == rows_without_timing(full_run)
+  assert_trees_equal(params(half, 4), params(full_run, 4))
+
+
+def test_same_seed_same_metrics(full_run, trained):
+  """Two processes, same seed: identical rows (the shared run is longer; its first rows must match)."""
+  assert rows_without_timing(trained)[:4] == rows_without_timing(full_run)
+
+
+def test_sigterm_finishes_iteration_checkpoints_and_exits(tmp_path):
+  run_dir = tmp_path / "sig"
+  proc = subprocess.Popen([sys.executable, "-m", "hrl_mjx.train", *TINY, f"total_steps={1000 * STEPS_PER_ITER}",
+                           f"run_dir={run_dir}"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+  csv_path = run_dir / "metrics.csv"
+  deadline = time.time() + 300
+  while time.time() < deadline and (not csv_path.exists() or len(read_csv(csv_path)) < 2):
+    time.sleep(0.5)
+  proc.send_signal(signal.SIGTERM)
+  _, err = proc.communicate(timeout=120)
+  assert proc.returncode == 0, err[-2000:]
+  done = len(read_csv(csv_path))
+  assert 2 <= done < 1000
+  assert os.listdir(run_dir / "checkpoints" / "latest") == [str(done)]
+  assert f"resume={run_dir}" in err
+
+
+def test_damaged_checkpoint_is_a_clear_error(full_run, tmp_path):
+  broken = tmp_path / "broken"
+  shutil.copytree(full_run, broken)
+  step_dir = broken / "checkpoints" / "latest" / "4" / "default"
+  for root, _, files in os.walk(step_dir):
+    for name in files:
+      if name != "_METADATA":
+        with open(os.path.join(root, name), "r+b") as f:
+          f.truncate(max(os.path.getsize(os.path.join(root, name)) // 3, 1))
+  proc = cli("hrl_mjx.train", f"resume={broken}", f"total_steps={5 * STEPS_PER_ITER}", check=False)
+  lines = [line for line in proc.stderr.splitlines() if line.strip()]
+  assert proc.returncode == 2 and len(lines) == 1 and "cannot be loaded" in lines[0], proc.stderr[-2000:]
+
+
+def test_interrupted_write_leaves_previous_checkpoint_loadable(full_run, tmp_path):
+  """What kill -9 during a save leaves behind: orbax's temporary folder of the next step."""
+  run_dir = tmp_path / "killed"
+  shutil.copytree(full_run, run_dir)
+  partial = run_dir / "checkpoints" / "latest" / "5.orbax-checkpoint-tmp-1234"
+  shutil.copytree(run_dir / "checkpoints" / "latest" / "4", partial)
+  shutil.rmtree(partial / "default")
+  cli("hrl_mjx.train", f"resume={run_dir}", f"total_steps={5 * STEPS_PER_ITER}")
+  assert [int(r["iteration"]) for r in read_csv(run_dir / "metrics.csv")] == [1, 2, 3, 4, 5]
+
+
+def test_divergence_stops_with_one_line_and_keeps_no_bad_checkpoint(tmp_path):
+  run_dir = tmp_path / "nan"
+  proc = train(run_dir, 6, "lr=1e12", "manager_lr=1e12", "checkpoint_every=1", check=False)
+  lines = [line for line in proc.stderr.splitlines() if line.strip() and "it/s" not in line and "step/s" not in line]
+  assert proc.returncode == 3, proc.stderr[-2000:]
+  assert len(lines) == 1 and "non-finite" in lines[0] and "at iteration" in lines[0]
+  failed = int(lines[0].split("at iteration ")[1].split(":")[0])
+  latest = run_dir / "checkpoints" / "latest"
+  kept = [int(s) for s in os.listdir(latest) if s.isdigit()] if latest.exists() else []
+  assert all(s < failed for s in kept)
+
+
+@pytest.mark.parametrize("arg", ["tua=5", "algo.epoch=3", "env.c4=1"])
+def test_mistyped_key_one_line_exit_2(tmp_path, arg):
+  proc = cli("hrl_mjx.train", arg, f"run_dir={tmp_path / 'r'}", check=False)
+  lines = [line for line in proc.stderr.splitlines() if line.strip()]
+  assert proc.returncode == 2 and len(lines) == 1 and arg.split("=")[0] in lines[0]
+  assert not (tmp_path / "r").exists()
