@@ -40,11 +40,12 @@ class TrainConfig:
   value_clip: float | None = None
   epochs: int = 4
   num_minibatches: int = 4
-  max_grad_norm: float = 1.0
+  max_grad_norm: float | None = None  # global gradient-norm clip per level; None: off (brax's default)
   normalize_obs: bool = True
   normalize_advantage: bool = True
   worker_hidden: tuple[int, ...] = (256, 256)
   manager_hidden: tuple[int, ...] = (64, 64)
+  init_log_std: float = -1.0  # worker's initial log std of its Gaussian (action units: [-1, 1])
   manager_reward: str = "task"  # task | blended: what the manager's semi-MDP reward sums
   worker_sees_alpha: bool = True  # append the current alpha to the worker's observation
   flat_reward: str = "task"  # flat mode: task (env reward) | blended (fixed or scheduled alpha)
@@ -103,7 +104,8 @@ class TrainConfig:
     need("num_minibatches", (self.envs * self.windows_per_iter) % self.num_minibatches == 0,
          f"a divisor of envs * windows_per_iter = {self.envs * self.windows_per_iter} "
          "(the manager's batch per iteration)")
-    need("max_grad_norm", self.max_grad_norm > 0, "> 0")
+    if self.max_grad_norm is not None:
+      need("max_grad_norm", self.max_grad_norm > 0, "> 0 or null")
 
   # --- derived sizes (never written back into the config) -----------------------------------
 

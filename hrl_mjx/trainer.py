@@ -52,8 +52,10 @@ class Trainer:
 def _optimizer(cfg: TrainConfig, lr: float):
   # The learning rate lives in the optimiser state rather than in the compiled program, so runs that
   # differ only in lr share one compilation (and a sweep can vmap over it).
-  return optax.chain(optax.clip_by_global_norm(cfg.max_grad_norm),
-                     optax.inject_hyperparams(optax.adam)(learning_rate=lr))
+  adam = optax.inject_hyperparams(optax.adam)(learning_rate=lr)
+  if cfg.max_grad_norm is None:
+    return adam
+  return optax.chain(optax.clip_by_global_norm(cfg.max_grad_norm), adam)
 
 
 def _ppo_update(level: networks.Level, tx, cfg: TrainConfig, ent_coef: float, params, opt_state, batch: dict, key):
@@ -125,7 +127,7 @@ def episode_metrics(wb: WorkerBatch) -> dict:
 
 def make_trainer(env: Env, cfg: TrainConfig) -> Trainer:
   obs_size = env.observation_size
-  worker = networks.make_worker(obs_size + int(cfg.sees_alpha), env.action_size, cfg.worker_hidden)
+  worker = networks.make_worker(obs_size + int(cfg.sees_alpha), env.action_size, cfg.worker_hidden, cfg.init_log_std)
   manager = networks.make_manager(obs_size, cfg.manager_hidden) if cfg.hierarchical else None
   worker_tx = _optimizer(cfg, cfg.lr)
   manager_tx = _optimizer(cfg, cfg.manager_lr)

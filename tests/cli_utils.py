@@ -12,7 +12,7 @@ import sys
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 TINY = ["tau=10", "envs=32", "env.episode_length=50", "algo.windows_per_iter=5", "lr=1e-3", "manager_lr=1e-3",
         "algo.worker_hidden=[64,64]", "algo.manager_hidden=[16]", "checkpoint_every=5"]
-ITERS = 30  # iterations of the shared trained run
+ITERS = 40  # iterations of the shared trained run
 STEPS_PER_ITER = 32 * 5 * 10
 
 

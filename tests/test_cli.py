@@ -29,7 +29,7 @@ def test_train_writes_a_run_folder(trained):
 def test_tiny_training_beats_the_random_policy_on_reach(trained):
   """The first iteration runs the untrained (random-init, stochastic) policy: training must get closer."""
   d = np.array([float(r["hand_object_dist"]) for r in read_csv(os.path.join(trained, "metrics.csv"))])
-  assert d[-5:].mean() < 0.85 * d[:2].mean(), d.round(3)
+  assert d[-10:].mean() < 0.85 * d[:5].mean(), d.round(3)
 
 
 def test_evaluate_writes_alpha_trace_and_summary(trained):

@@ -126,9 +126,9 @@ def _level(actor: nn.Module, critic: nn.Module, obs_size: int, **fns) -> Level:
                value=lambda p, obs: critic.apply(p["critic"], obs), **fns)
 
 
-def make_worker(obs_size: int, action_size: int, hidden: Sequence[int]) -> Level:
+def make_worker(obs_size: int, action_size: int, hidden: Sequence[int], init_log_std: float = -0.5) -> Level:
   return _level(
-      GaussianActor(tuple(hidden), action_size), Critic(tuple(hidden)), obs_size,
+      GaussianActor(tuple(hidden), action_size, init_log_std), Critic(tuple(hidden)), obs_size,
       sample=lambda key, d: gaussian_sample(key, *d),
       mode=lambda d: d[0],
       log_prob=lambda x, d: gaussian_log_prob(x, *d),
