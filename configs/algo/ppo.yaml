@@ -10,7 +10,7 @@ manager_ent_coef: 1.0e-3  # manager entropy bonus
 value_clip: null          # PPO2-style value clipping range; null: off
 epochs: 4                 # passes over each iteration's batch
 num_minibatches: 4        # minibatches per pass (same count for both levels); must divide envs * windows_per_iter
-max_grad_norm: 1.0        # global gradient-norm clip
+max_grad_norm: null       # global gradient-norm clip of each level (actor + critic); null: off, as in brax
 normalize_obs: true       # running mean/std normalisation of observations
 normalize_advantage: true # standardise advantages per batch
 worker_hidden: [256, 256] # worker actor and critic hidden layers
