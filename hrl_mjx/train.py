@@ -118,6 +118,16 @@ def resolve_resume(cfg: DictConfig, overrides: list[str]) -> DictConfig:
   return saved
 
 
+def check_run_dir(run_dir: str, resuming: bool, overwrite: bool) -> None:
+  if resuming:
+    latest = os.path.join(run_dir, "checkpoints", "latest")
+    if not os.path.isdir(latest) or not any(d.isdigit() for d in os.listdir(latest)):
+      raise UsageError(f"resume={run_dir!r} is invalid: it holds no checkpoint")
+  elif holds_run(run_dir) and not overwrite:
+    raise UsageError(f"run_dir={run_dir!r} already holds a run: pass resume={run_dir} to continue it, "
+                     "overwrite=true to train into it anyway, or another run_dir")
+
+
 def run(cfg: DictConfig | dict, run_dir: str | None = None, progress: bool = True) -> tuple[str, list[dict[str, Any]]]:
   """Train as configured; returns the run folder and the metrics rows written this call.
 
@@ -127,12 +137,7 @@ def run(cfg: DictConfig | dict, run_dir: str | None = None, progress: bool = Tru
   train_cfg, env_cfg = build_configs(cfg)
   run_dir = run_dir or cfg.run_dir
   resuming = bool(cfg.get("resume"))
-  if resuming:
-    if not os.path.isdir(os.path.join(run_dir, "checkpoints", "latest")):
-      raise UsageError(f"resume={run_dir!r} is invalid: it holds no checkpoint")
-  elif holds_run(run_dir) and not cfg.get("overwrite", False):
-    raise UsageError(f"run_dir={run_dir!r} already holds a run: pass resume={run_dir} to continue it, "
-                     "overwrite=true to train into it anyway, or another run_dir")
+  check_run_dir(run_dir, resuming, cfg.get("overwrite", False))
 
   # Heavy imports only after the input is known to be good.
   import jax
@@ -285,6 +290,26 @@ def _fail(error: Exception, code: int) -> None:
   os._exit(code)
 
 
+def prevalidate(argv: list[str]) -> None:
+  """Check the whole command line before Hydra starts (Hydra creates the run folder first thing):
+  a bad value exits with one line and code 2 and leaves nothing on disk. A multirun's values are
+  checked per job, inside main()."""
+  check_override_keys(argv)
+  if any(a in ("-m", "--multirun") for a in argv):
+    return
+  overrides = [a for a in argv if "=" in a and not a.startswith(("-", "hydra"))]
+  try:
+    cfg = compose(overrides)
+    if cfg.resume:
+      cfg = resolve_resume(cfg, overrides)
+    build_configs(cfg)
+    check_run_dir(cfg.run_dir, bool(cfg.resume), cfg.overwrite)
+  except UsageError as e:
+    _fail(e, 2)
+  except Exception as e:  # Hydra's and OmegaConf's own errors: an unknown group option, bad syntax
+    _fail(UsageError(str(e).strip().splitlines()[0]), 2)
+
+
 if __name__ == "__main__":
-  check_override_keys(sys.argv[1:])
+  prevalidate(sys.argv[1:])
   main()

@@ -71,11 +71,13 @@ def test_bad_values_name_the_key(arg, key):
     build_configs(compose([arg]))
 
 
-def test_bad_input_one_line_exit_2(tmp_path):
-  proc = cli("hrl_mjx.train", "tau=0", f"run_dir={tmp_path / 'r'}", check=False)
+@pytest.mark.parametrize("arg, key", [("tau=0", "tau"), ("resume=/nonexistent/run", "resume"),
+                                      ("experiment=nope", "experiment/nope"), ("tua=5", "tua")])
+def test_bad_input_one_line_exit_2_nothing_written(tmp_path, arg, key):
+  proc = cli("hrl_mjx.train", arg, f"run_dir={tmp_path / 'r'}", check=False)
   assert proc.returncode == 2
   lines = [line for line in proc.stderr.splitlines() if line.strip()]
-  assert len(lines) == 1 and "tau" in lines[0] and "Traceback" not in proc.stderr
+  assert len(lines) == 1 and key in lines[0] and "Traceback" not in proc.stderr
   assert not (tmp_path / "r").exists()
 
 

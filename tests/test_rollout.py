@@ -114,3 +114,15 @@ def test_flat_mode_trains_any_brax_env():
   assert float(metrics["episode_return"]) == 20.0  # 20 steps of reward 1
   changed = jax.tree.map(lambda a, b: bool(jnp.any(a != b)), ts.worker_params, ts2.worker_params)
   assert all(jax.tree.leaves(changed))
+
+
+def test_train_vmaps_over_seeds():
+  """`train(key)` is pure: vmapped over two seeds it runs both, and the seeds give different runs."""
+  env = CountingEnv([3.0, 0.0, 0.0, 5.0])
+  cfg = TrainConfig(tau=TAU, envs=4, episode_length=20, windows_per_iter=2, num_minibatches=2, mode="hierarchical",
+                    total_steps=3 * 40, worker_hidden=(8,), manager_hidden=(8,))
+  trainer = make_trainer(env, cfg)
+  states, metrics = jax.jit(jax.vmap(trainer.train))(jax.random.split(jax.random.PRNGKey(0), 2))
+  assert metrics["alpha_mean"].shape == (2, 3) and np.all(np.asarray(states.iteration) == 3)
+  w = jax.tree.leaves(states.worker_params)[0]
+  assert not np.allclose(w[0], w[1])
