@@ -274,12 +274,32 @@ def main(cfg: DictConfig) -> None:
   hc = HydraConfig.get()
   try:
     if cfg.resume:
+      _mute_background_threads()
       cfg = resolve_resume(cfg, list(hc.overrides.task))
     run(cfg, run_dir=hc.runtime.output_dir)
   except (UsageError, CheckpointError) as e:
     _fail(e, 2)
   except TrainingDiverged as e:
     _fail(e, 3)
+
+
+class _MainThreadOnly:
+  """A stderr that drops what other threads write (see _mute_background_threads)."""
+
+  def __init__(self, stream):
+    self._stream = stream
+
+  def write(self, text):
+    return self._stream.write(text) if threading.current_thread() is threading.main_thread() else len(text)
+
+  def __getattr__(self, name):
+    return getattr(self._stream, name)
+
+
+def _mute_background_threads() -> None:
+  """When an orbax restore fails, tensorstore's asyncio threads may print 'Event loop is closed'
+  tracebacks of their own; a resuming CLI keeps stderr for the main thread's one-line errors."""
+  sys.stderr = _MainThreadOnly(sys.stderr)
 
 
 def _fail(error: Exception, code: int) -> None:
