@@ -151,14 +151,14 @@ def run(cfg: DictConfig | dict, run_dir: str | None = None, progress: bool = Tru
   from hrl_mjx.envs import GraspEnv
   from hrl_mjx.trainer import make_trainer
 
-  os.makedirs(run_dir, exist_ok=True)
-  OmegaConf.save(cfg, os.path.join(run_dir, "config.yaml"), resolve=True)
   env = GraspEnv(env_cfg)
   trainer = make_trainer(env, train_cfg)
   state = jax.jit(trainer.init)(jax.random.PRNGKey(train_cfg.seed))
+  os.makedirs(run_dir, exist_ok=True)
   ckpt = Checkpointer(run_dir)
   if resuming:
-    state, _ = ckpt.restore(state)
+    state, _ = ckpt.restore(state)  # before anything is written: a damaged checkpoint changes nothing
+  OmegaConf.save(cfg, os.path.join(run_dir, "config.yaml"), resolve=True)
   iteration = jax.jit(trainer.iteration, donate_argnums=0)
   start = int(state.iteration)
   total = train_cfg.num_iterations

@@ -82,9 +82,11 @@ def test_damaged_checkpoint_is_a_clear_error(full_run, tmp_path):
       if name != "_METADATA":
         with open(os.path.join(root, name), "r+b") as f:
           f.truncate(max(os.path.getsize(os.path.join(root, name)) // 3, 1))
+  before = {f: (broken / f).read_text() for f in ("config.yaml", "metrics.csv")}
   proc = cli("hrl_mjx.train", f"resume={broken}", f"total_steps={5 * STEPS_PER_ITER}", check=False)
   lines = [line for line in proc.stderr.splitlines() if line.strip()]
   assert proc.returncode == 2 and len(lines) == 1 and "cannot be loaded" in lines[0], proc.stderr[-2000:]
+  assert {f: (broken / f).read_text() for f in before} == before  # nothing on disk touched
 
 
 def test_interrupted_write_leaves_previous_checkpoint_loadable(full_run, tmp_path):
