@@ -138,8 +138,11 @@ def make_trainer(env: Env, cfg: TrainConfig) -> Trainer:
     wp = worker.init(k_w)
     mp = manager.init(k_m) if manager else {}
     normalizer = running_statistics.init_state(jax.ShapeDtypeStruct((obs_size,), jnp.float32))
-    return TrainState(wp, mp, worker_tx.init(wp), manager_tx.init(mp) if manager else optax.EmptyState(),
-                      normalizer, init_runner(env, cfg, k_env), key, jnp.zeros((), jnp.int32))
+    state = TrainState(wp, mp, worker_tx.init(wp), manager_tx.init(mp) if manager else optax.EmptyState(),
+                       normalizer, init_runner(env, cfg, k_env), key, jnp.zeros((), jnp.int32))
+    # No weak types: a restored checkpoint has none, and the iteration must compile to the same program
+    # for a fresh and a resumed state (else every resume recompiles).
+    return jax.tree.map(lambda x: jnp.asarray(x, jnp.asarray(x).dtype), state)
 
   def iteration(ts: TrainState):
     key, k_roll, k_w, k_m = jax.random.split(ts.key, 4)
