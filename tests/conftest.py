@@ -6,14 +6,15 @@ compilation cache (also across the CLI subprocess tests, which read HRL_MJX_JAX_
 
 import os
 
-CACHE_DIR = os.environ.setdefault("HRL_MJX_JAX_CACHE", os.path.expanduser("~/.cache/hrl_mjx/jax"))
+# Exported so that the CLI subprocesses share the cache with this process.
+os.environ.setdefault("HRL_MJX_JAX_CACHE", os.path.expanduser("~/.cache/hrl_mjx/jax"))
 
 import jax  # noqa: E402
 import pytest  # noqa: E402
 
-jax.config.update("jax_compilation_cache_dir", CACHE_DIR)
-jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
-jax.config.update("jax_persistent_cache_min_entry_size_bytes", -1)
+from hrl_mjx.train import enable_compilation_cache  # noqa: E402
+
+enable_compilation_cache()
 
 from hrl_mjx.envs import GraspEnv  # noqa: E402
 
