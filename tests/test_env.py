@@ -126,8 +126,50 @@ def test_nan_physics_ends_episode_only(env, batch_reset, batch_step):
   np.testing.assert_allclose(nxt.pipeline_state.qpos[0], state.pipeline_state.qpos[0])
 
 
+def test_cartesian_actions_move_the_hand_and_grasp():
+  """action_mode=cartesian: actions move the hand target by hand_step, the hand follows by IK, and a
+  cartesian scripted grasp lifts the box; r_gripper carries the grip_grasp / grip_lift terms."""
+  env = GraspEnv(action_mode="cartesian", hand_step=0.01, grip_grasp=1.5, grip_lift=3.0)
+  assert env.action_size == 4 and env.observation_size == 27
+  n = 4
+  reset = jax.jit(jax.vmap(env.reset))
+  step = jax.jit(jax.vmap(env.step))
+  state = reset(jax.random.split(jax.random.PRNGKey(5), n))
+  hand_id, obj_id = env.mj_model.site("hand").id, env.mj_model.site("object").id
+  start = np.asarray(state.info["hand_target"])
+  np.testing.assert_allclose(start, state.pipeline_state.site_xpos[:, hand_id], atol=1e-6)
+  for _ in range(10):
+    state = step(state, jnp.tile(jnp.array([1.0, -0.5, 0.0, 1.0]), (n, 1)))
+  np.testing.assert_allclose(np.asarray(state.info["hand_target"]) - start, np.tile([0.1, -0.05, 0.0], (n, 1)), atol=1e-5)
+  hand = np.asarray(state.pipeline_state.site_xpos[:, hand_id])
+  assert np.all(np.linalg.norm(hand - np.asarray(state.info["hand_target"]), axis=-1) < 0.03)
+  np.testing.assert_allclose(state.obs[:, -3:], np.asarray(state.info["hand_target"]) - hand, atol=1e-5)
+  obj = np.asarray(state.pipeline_state.site_xpos[:, obj_id])
+
+  def go(state, goal, claw, steps):
+    for _ in range(steps):
+      move = np.clip((goal - np.asarray(state.info["hand_target"])) / env.config.hand_step, -1, 1)
+      state = step(state, jnp.asarray(np.concatenate([move, np.full((n, 1), claw)], 1), jnp.float32))
+    return state
+
+  state = go(state, obj + [0, 0, 0.08], 1.0, 40)
+  state = go(state, obj, 1.0, 20)
+  state = go(state, obj, -1.0, 20)
+  state = go(state, obj + [0, 0, 0.12], -1.0, 30)
+  m = state.metrics
+  assert np.all(np.asarray(m["success"]) == 1.0), "the cartesian scripted grasp must lift every box"
+  xpos = state.pipeline_state.site_xpos
+  hand, obj, ft1, ft2 = (xpos[:, env.mj_model.site(s).id] for s in ("hand", "object", "fingertip1", "fingertip2"))
+  cfg = env.config
+  expected = (rewards.gripper_reward(hand, obj, ft1, ft2, cfg.c1, cfg.c2, cfg.c3, cfg.reach_eps)
+              + 1.5 * m["reward_grasp"] + 3.0 * m["reward_lift"])
+  np.testing.assert_allclose(state.info["subtask_rewards"][:, 1], expected, rtol=1e-5, atol=1e-6)
+  assert float(m["reward_lift"].min()) == 1.0
+
+
 @pytest.mark.parametrize("key, value", [("c1", 0.5), ("c2", -1.0), ("c3", 0.0), ("episode_length", 0),
-                                        ("sim_dt", 0.03), ("min_start_dist", 5.0)])
+                                        ("sim_dt", 0.03), ("min_start_dist", 5.0), ("action_mode", "torque"),
+                                        ("hand_step", 0.0), ("grip_lift", -1.0)])
 def test_config_refuses_bad_values(key, value):
   with pytest.raises(ValueError, match=f"env.{key}"):
     dataclasses.replace(GraspConfig(), **{key: value})

@@ -17,3 +17,7 @@ w_reach: 1.0              # task reward: weight of 1 - tanh(reach_scale d(H, C))
 w_grasp: 1.0              # task reward: weight of `grasped` (both pads touch the object)
 w_lift: 2.0               # task reward: weight of grasped * min(lift / lift_height, 1)
 reach_scale: 10.0         # task reward: sharpness of the reach term (1/metres)
+grip_grasp: 0.0           # beyond the paper: + grip_grasp * grasped in r_gripper (0: eq. 16 as written)
+grip_lift: 0.0            # beyond the paper: + grip_lift * grasped * min(lift / lift_height, 1) in r_gripper
+action_mode: joint        # joint: 4 absolute joint targets + claw (the paper's arm) | cartesian: hand moves of up to hand_step per step + claw
+hand_step: 0.01           # cartesian only: metres per control step of a full action

@@ -24,6 +24,10 @@ FOREARM = 0.25
 WRIST_TO_HAND = 0.098
 NUM_ARM_JOINTS = 4
 FINGER_OPEN = 0.04
+ACTION_MODES = ("joint", "cartesian")
+# Box the cartesian hand target is kept in (metres, arm base frame): above the table, within reach.
+WORKSPACE_LO = (0.08, -0.35, 0.005)
+WORKSPACE_HI = (0.50, 0.35, 0.30)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -52,6 +56,15 @@ class GraspConfig:
   w_grasp: float = 1.0
   w_lift: float = 2.0
   reach_scale: float = 10.0
+  # Beyond the paper (defaults keep eq. 16 as written): terms added to r_gripper, so that a worker
+  # trained on eq. 17 is paid for holding and lifting the object, not only for closing the claw.
+  grip_grasp: float = 0.0  # + grip_grasp * grasped
+  grip_lift: float = 0.0  # + grip_lift * grasped * min(lift / lift_height, 1)
+  # Actions. joint (the paper's arm): 4 absolute joint-position targets + claw. cartesian: a move of
+  # the hand target by up to hand_step metres per control step along x, y, z (the joints follow by
+  # analytic inverse kinematics, claw kept pointing down) + claw.
+  action_mode: str = "joint"
+  hand_step: float = 0.01
 
   def __post_init__(self):
     checks = [
@@ -64,6 +77,10 @@ class GraspConfig:
         ("reach_eps", self.reach_eps > 0, "> 0"),
         ("lift_height", self.lift_height > 0, "> 0"),
         ("min_start_dist", self.min_start_dist >= 0, ">= 0"),
+        ("grip_grasp", self.grip_grasp >= 0, ">= 0"),
+        ("grip_lift", self.grip_lift >= 0, ">= 0"),
+        ("action_mode", self.action_mode in ACTION_MODES, f"one of {', '.join(ACTION_MODES)}"),
+        ("hand_step", self.hand_step > 0, "> 0 (metres per control step)"),
         ("object_x", self.object_x[0] <= self.object_x[1], "a (low, high) pair with low <= high"),
         ("object_y", self.object_y[0] <= self.object_y[1], "a (low, high) pair with low <= high"),
     ]
@@ -114,9 +131,12 @@ def _yaw_quat(yaw: jnp.ndarray) -> jnp.ndarray:
 class GraspEnv(Env):
   """Reach-and-grip with the arm-claw scene (paper 5.1), following brax's Env API.
 
-  Actions are 5 numbers in [-1, 1]: position targets for the 4 arm joints over their ranges and one
-  claw command (-1 closed, +1 open) driving both fingers. `state.info["subtask_rewards"]` holds
-  (r_reacher, r_gripper) of the step, `state.reward` the task reward of GraspConfig.
+  Actions are numbers in [-1, 1]. With action_mode=joint (default), 5: position targets for the 4 arm
+  joints over their ranges and one claw command (-1 closed, +1 open) driving both fingers. With
+  action_mode=cartesian, 4: a move of the hand target (x, y, z, in units of hand_step) and the claw
+  command; the target lives in `state.info["hand_target"]` and is observed too.
+  `state.info["subtask_rewards"]` holds (r_reacher, r_gripper) of the step, `state.reward` the task
+  reward of GraspConfig.
   """
 
   def __init__(self, config: GraspConfig | None = None, **overrides: Any):
@@ -150,11 +170,15 @@ class GraspEnv(Env):
 
   @property
   def observation_size(self) -> int:
-    return 2 * self._nq_robot + 3 * 3 + 3
+    return 2 * self._nq_robot + 3 * 3 + 3 + 3 * self._cartesian
 
   @property
   def action_size(self) -> int:
-    return NUM_ARM_JOINTS + 1
+    return (3 if self._cartesian else NUM_ARM_JOINTS) + 1
+
+  @property
+  def _cartesian(self) -> bool:
+    return self.config.action_mode == "cartesian"
 
   @property
   def backend(self) -> str:
@@ -179,13 +203,24 @@ class GraspEnv(Env):
     obj_q = jnp.concatenate([obj_xy, jnp.array([self._obj_rest_z]), _yaw_quat(yaw)])
     qpos = qpos.at[self._obj_qadr : self._obj_qadr + 7].set(obj_q)
     data = mjx.forward(self.mjx_model, data.replace(qpos=qpos))
-    obs, metrics, subtask, reward = self._evaluate(data)
-    info = {"rng": rng, "subtask_rewards": subtask}
+    info = {"rng": rng}
+    if self._cartesian:
+      info["hand_target"] = data.site_xpos[self._hand]
+    obs, metrics, subtask, reward = self._evaluate(data, info)
+    info["subtask_rewards"] = subtask
     zero = jnp.zeros(())
     return State(data, obs, reward, zero, metrics | {"physics_nan": zero}, info)
 
   def step(self, state: State, action: jax.Array) -> State:
     action = jnp.clip(action, -1.0, 1.0)
+    info = dict(state.info)
+    if self._cartesian:
+      target = jnp.clip(state.info["hand_target"] + self.config.hand_step * action[:3],
+                        jnp.asarray(WORKSPACE_LO), jnp.asarray(WORKSPACE_HI))
+      info["hand_target"] = target
+      lo, hi = self._ctrl_lo[:NUM_ARM_JOINTS], self._ctrl_hi[:NUM_ARM_JOINTS]
+      arm = 2.0 * (arm_ik(target) - lo) / (hi - lo) - 1.0
+      action = jnp.concatenate([jnp.clip(arm, -1.0, 1.0), action[3:]])
     ctrl_action = jnp.concatenate([action, action[-1:]])  # one claw command drives both fingers
     ctrl = self._ctrl_lo + (ctrl_action + 1.0) * 0.5 * (self._ctrl_hi - self._ctrl_lo)
     data0 = state.pipeline_state.replace(ctrl=ctrl)
@@ -193,9 +228,9 @@ class GraspEnv(Env):
     # Physics that blows up ends this episode only: keep the last finite state, flag it.
     finite = jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel))
     data = jax.tree.map(lambda new, old: jnp.where(finite, new, old), data, data0)
-    obs, metrics, subtask, reward = self._evaluate(data)
+    obs, metrics, subtask, reward = self._evaluate(data, info)
     nan = (~finite).astype(jnp.float32)
-    info = state.info | {"subtask_rewards": subtask * finite}
+    info["subtask_rewards"] = subtask * finite
     metrics = state.metrics | metrics | {"physics_nan": nan}  # keep keys that wrappers added
     return state.replace(pipeline_state=data, obs=obs, reward=reward * finite,
                          done=jnp.maximum(state.done, nan), metrics=metrics, info=info)
@@ -222,7 +257,7 @@ class GraspEnv(Env):
     fallback = tries + jnp.argmax(d[tries:])
     return xy[jnp.where(jnp.any(ok), jnp.argmax(ok), fallback)]
 
-  def _evaluate(self, data: mjx.Data):
+  def _evaluate(self, data: mjx.Data, info: dict):
     """Observation, metrics, (r_reacher, r_gripper) and task reward of a state."""
     cfg = self.config
     hand = data.site_xpos[self._hand]
@@ -236,17 +271,19 @@ class GraspEnv(Env):
     grasped = (touching[0] & touching[1]).astype(jnp.float32)
     lifted = grasped * (height >= cfg.lift_height)
     r_reacher = rewards.reacher_reward(hand, obj)
-    r_gripper = rewards.gripper_reward(hand, obj, ft1, ft2, cfg.c1, cfg.c2, cfg.c3, cfg.reach_eps)
     terms = {
         "reach": 1.0 - jnp.tanh(cfg.reach_scale * d),
         "grasp": grasped,
         "lift": grasped * jnp.clip(height / cfg.lift_height, 0.0, 1.0),
     }
+    r_gripper = (rewards.gripper_reward(hand, obj, ft1, ft2, cfg.c1, cfg.c2, cfg.c3, cfg.reach_eps)
+                 + cfg.grip_grasp * terms["grasp"] + cfg.grip_lift * terms["lift"])
     reward = cfg.w_reach * terms["reach"] + cfg.w_grasp * terms["grasp"] + cfg.w_lift * terms["lift"]
     progress = data.time / (cfg.episode_length * cfg.ctrl_dt)
     obs = jnp.concatenate([
         data.qpos[: self._nq_robot], data.qvel[: self._nq_robot], hand, obj, obj - hand,
-        finger_dist[None], height[None], progress[None]])
+        finger_dist[None], height[None], progress[None]]
+        + ([info["hand_target"] - hand] if self._cartesian else []))
     metrics = {
         "hand_object_dist": d,
         "finger_dist": finger_dist,

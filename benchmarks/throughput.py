@@ -1,0 +1,118 @@
+"""Training speed side by side, in one process: raw GraspEnv.step, our hierarchical and flat trainer,
+and brax's own `ppo.train` on GraspEnv at matched settings. Compile is timed apart.
+
+    python benchmarks/throughput.py --quick                                   # CPU, tiny, for CI
+    python benchmarks/throughput.py --envs 512 1024 2048 4096 8192 16384      # GPU sweep
+
+Matching (per iteration = one brax training step): every env runs `tau * windows` steps (brax's
+unroll_length), the batch is split into `minibatches` minibatches (brax: batch_size = envs /
+minibatches) for `epochs` passes (num_updates_per_batch), the worker's and brax's networks have the
+same hidden layers, observations are normalised in both, brax's evaluation is off.
+"""
+
+import argparse
+import dataclasses
+import functools
+import os
+import sys
+import time
+
+import jax
+
+sys.path.insert(0, os.path.dirname(__file__))
+import brax_compat  # noqa: E402
+from common import report, timed  # noqa: E402
+from env_throughput import measure as env_measure  # noqa: E402
+
+from hrl_mjx.config import TrainConfig  # noqa: E402
+from hrl_mjx.envs import GraspEnv  # noqa: E402
+from hrl_mjx.trainer import make_trainer  # noqa: E402
+
+
+def measure_ours(env, cfg: TrainConfig, iters: int) -> dict:
+  """Steps/s of our jitted training iteration (mean over `iters` after the compiling call)."""
+  trainer = make_trainer(env, cfg)
+  state = jax.jit(trainer.init)(jax.random.PRNGKey(0))
+  iteration = jax.jit(trainer.iteration, donate_argnums=0)
+  (state, _), first = timed(iteration, state)
+  total = 0.0
+  for _ in range(iters):
+    (state, _), dt = timed(iteration, state)
+    total += dt
+  per_iter = total / iters
+  return {"compile_s": round(first - per_iter, 2), "iter_s": round(per_iter, 4),
+          "steps_per_s": round(cfg.steps_per_iter / per_iter, 1)}
+
+
+def measure_brax(env, cfg: TrainConfig, iters: int) -> dict:
+  """Steps/s of brax's ppo.train at the settings of `cfg` (its own `training/sps` of the second
+  training epoch; the first one includes compile)."""
+  brax_compat.install()
+  from brax.training.agents.ppo import networks as ppo_networks
+  from brax.training.agents.ppo import train as ppo
+
+  unroll = cfg.tau * cfg.windows_per_iter
+  batch_size = cfg.envs // cfg.num_minibatches
+  per_step = batch_size * cfg.num_minibatches * unroll
+  sps = []
+  start = time.perf_counter()
+  ppo.train(
+      environment=env, num_timesteps=2 * iters * per_step, episode_length=env.config.episode_length,
+      num_envs=cfg.envs, batch_size=batch_size, num_minibatches=cfg.num_minibatches, unroll_length=unroll,
+      num_updates_per_batch=cfg.epochs, learning_rate=cfg.lr, entropy_cost=cfg.ent_coef,
+      discounting=cfg.gamma, gae_lambda=cfg.gae_lambda, clipping_epsilon=cfg.clip_eps,
+      normalize_observations=True, num_evals=3, run_evals=False, seed=0,
+      progress_fn=lambda step, m: sps.append(m["training/sps"]),
+      network_factory=functools.partial(ppo_networks.make_ppo_networks, policy_hidden_layer_sizes=cfg.worker_hidden,
+                                        value_hidden_layer_sizes=cfg.worker_hidden))
+  wall = time.perf_counter() - start
+  epoch_s = iters * per_step / sps[1]
+  return {"compile_s": round(wall - 2 * epoch_s, 2), "iter_s": round(epoch_s / iters, 4),
+          "steps_per_s": round(sps[1], 1)}
+
+
+def main(argv=None):
+  p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+  p.add_argument("--envs", type=int, nargs="+", default=[4096])
+  p.add_argument("--tau", type=int, default=20)
+  p.add_argument("--windows", type=int, default=4, help="manager decisions per iteration (unroll = tau * windows)")
+  p.add_argument("--minibatches", type=int, default=4)
+  p.add_argument("--epochs", type=int, default=4)
+  p.add_argument("--hidden", type=int, nargs="+", default=[256, 256], help="worker (and brax) hidden layers")
+  p.add_argument("--iters", type=int, default=5, help="timed iterations after the compiling one")
+  p.add_argument("--episode-length", type=int, default=500)
+  p.add_argument("--skip", nargs="*", default=[], choices=["raw", "hierarchical", "flat", "brax"])
+  p.add_argument("--quick", action="store_true", help="tiny sizes for a CPU smoke run")
+  p.add_argument("--out", default=None)
+  args = p.parse_args(argv)
+  if args.quick:
+    args.envs, args.tau, args.windows, args.hidden, args.iters, args.episode_length = [8], 5, 2, [16], 1, 20
+  env = GraspEnv(episode_length=args.episode_length)
+  rows = []
+  for n in args.envs:
+    cfg = TrainConfig(envs=n, tau=args.tau, windows_per_iter=args.windows, num_minibatches=args.minibatches,
+                      epochs=args.epochs, worker_hidden=tuple(args.hidden), episode_length=args.episode_length)
+    found = {}
+    if "raw" not in args.skip:
+      raw = env_measure(env, n, args.tau * args.windows)
+      found["raw env.step"] = {"compile_s": raw["compile_s"], "iter_s": raw["run_s"], "steps_per_s": raw["steps_per_s"]}
+    for mode in ("hierarchical", "flat"):
+      if mode not in args.skip:
+        found[mode] = measure_ours(env, dataclasses.replace(cfg, mode=mode), args.iters)
+    if "brax" not in args.skip:
+      found["brax ppo.train"] = measure_brax(env, cfg, args.iters)
+    for name, r in found.items():
+      row = {"trainer": name, "envs": n, **r}
+      for ref in ("raw env.step", "brax ppo.train"):
+        if ref in found and name != ref:
+          row["vs_" + ref.split()[0]] = round(r["steps_per_s"] / found[ref]["steps_per_s"], 3)
+        else:
+          row["vs_" + ref.split()[0]] = None
+      rows.append(row)
+  report("throughput", rows, args.out, tau=args.tau, windows=args.windows, minibatches=args.minibatches,
+         epochs=args.epochs, hidden=args.hidden, episode_length=args.episode_length)
+  return rows
+
+
+if __name__ == "__main__":
+  main()

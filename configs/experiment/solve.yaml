@@ -1,0 +1,26 @@
+# @package _global_
+# Make it grasp (issue 6): the hierarchical trainer with what the paper lacked, each a config key.
+#   python -m hrl_mjx.train experiment=solve run_dir=runs/solve && python -m hrl_mjx.evaluate run_dir=runs/solve episodes=1024
+# - action_mode=cartesian: the worker moves the hand target (IK keeps the claw pointing down) instead
+#   of setting absolute joint angles; one action step moves the hand at most hand_step metres.
+# - r_gripper (eq. 16) also pays for holding (grip_grasp) and lifting (grip_lift) the object.
+# - shorter episodes (200 steps, 4 s: the scripted grasp needs 3.3 s), tau = 10, gamma 0.97.
+mode: hierarchical
+tau: 10
+envs: 4096
+total_steps: 50000000
+lr: 1.0e-3
+manager_lr: 1.0e-3
+manager_reward: task
+alpha_bias: 0.0
+env:
+  episode_length: 200
+  action_mode: cartesian
+  hand_step: 0.01
+  grip_grasp: 1.0
+  grip_lift: 4.0
+algo:
+  windows_per_iter: 2
+  gamma: 0.97
+  epochs: 4
+  num_minibatches: 16
