@@ -12,9 +12,15 @@ def distance(a: jnp.ndarray, b: jnp.ndarray) -> jnp.ndarray:
   return jnp.linalg.norm(a - b, axis=-1)
 
 
-def reacher_reward(hand_pos: jnp.ndarray, object_pos: jnp.ndarray) -> jnp.ndarray:
-  """Eq. 15: r_reacher = -d(H, C)."""
-  return -distance(hand_pos, object_pos)
+def shaped(d: jnp.ndarray, scale: float | None = None) -> jnp.ndarray:
+  """A distance as the rewards use it: d itself (scale None, the paper), or tanh(scale d), which is
+  steep near 0 and saturates at 1 far away (the reach shaping of MuJoCo Playground's manipulation tasks)."""
+  return d if scale is None else jnp.tanh(scale * d)
+
+
+def reacher_reward(hand_pos: jnp.ndarray, object_pos: jnp.ndarray, scale: float | None = None) -> jnp.ndarray:
+  """Eq. 15: r_reacher = -d(H, C) (or -tanh(scale d) with a shaping scale)."""
+  return -shaped(distance(hand_pos, object_pos), scale)
 
 
 def gripper_reward(
@@ -26,10 +32,23 @@ def gripper_reward(
     c2: float,
     c3: float,
     eps: float,
+    scale: float | None = None,
+    close_radius: float | None = None,
+    open_width: float = 0.0,
 ) -> jnp.ndarray:
-  """Eq. 16: r_gripper = c1 d(H, C) + c2 1[d(H, C) < eps] + c3 d(FT1, FT2), with c1, c3 < 0 < c2."""
+  """Eq. 16: r_gripper = c1 d(H, C) + c2 1[d(H, C) < eps] + c3 d(FT1, FT2), with c1, c3 < 0 < c2.
+
+  Beyond the paper: `scale` shapes d(H, C) as in `shaped`; with `close_radius`, the claw term becomes
+  c3 (d(FT1, FT2) - open_width) within that distance of the object and 0 farther away: closing pays
+  only at the object, and an open claw costs nothing anywhere. (As written, eq. 16 charges an open
+  claw everywhere, which shifts r_gripper against r_reacher by an amount that a worker trained on the
+  blend sees as noise whenever alpha changes.)
+  """
   d = distance(hand_pos, object_pos)
-  return c1 * d + c2 * (d < eps).astype(d.dtype) + c3 * distance(finger1_pos, finger2_pos)
+  width = distance(finger1_pos, finger2_pos)
+  if close_radius is not None:
+    width = jnp.where(d < close_radius, width - open_width, 0.0)
+  return c1 * shaped(d, scale) + c2 * (d < eps).astype(d.dtype) + c3 * width
 
 
 def blend_rewards(alpha: jnp.ndarray, r_reacher: jnp.ndarray, r_gripper: jnp.ndarray) -> jnp.ndarray:

@@ -32,6 +32,18 @@ def test_gripper_indicator_is_strict():
   assert float(r) == pytest.approx(-0.02)  # d == eps is not "< eps"
 
 
+def test_tanh_shaping_and_close_radius_by_hand():
+  """Beyond the paper: d(H, C) through tanh(scale d); closing pays only within close_radius."""
+  assert float(rewards.reacher_reward(H, C_FAR, scale=10.0)) == pytest.approx(-np.tanh(5.0))
+  assert float(rewards.reacher_reward(H, C_NEAR, scale=10.0)) == pytest.approx(-np.tanh(0.05), rel=1e-5)
+  kw = dict(c1=-1.0, c2=1.5, c3=-2.0, eps=0.02, scale=10.0, close_radius=0.03, open_width=0.09)
+  near = rewards.gripper_reward(H, C_NEAR, FT1, FT2, **kw)  # inside the radius: closing by 3 cm pays
+  assert float(near) == pytest.approx(-np.tanh(0.05) + 1.5 - 2.0 * (0.06 - 0.09), rel=1e-5)
+  far = rewards.gripper_reward(H, C_FAR, FT1, FT1, **kw)  # closed far away: no pay for it
+  assert float(far) == pytest.approx(-np.tanh(5.0), rel=1e-5)
+  assert float(rewards.gripper_reward(H, C_FAR, FT1, FT2, **kw)) == float(far)  # nor a cost for open
+
+
 def test_rewards_broadcast_over_batch():
   hand = jnp.zeros((4, 3, 3))
   obj = jnp.broadcast_to(C_FAR, (4, 3, 3))

@@ -3,7 +3,9 @@
 #   python -m hrl_mjx.train experiment=solve run_dir=runs/solve && python -m hrl_mjx.evaluate run_dir=runs/solve episodes=1024
 # - action_mode=cartesian: the worker moves the hand target (IK keeps the claw pointing down) instead
 #   of setting absolute joint angles; one action step moves the hand at most hand_step metres.
-# - r_gripper (eq. 16) also pays for holding (grip_grasp) and lifting (grip_lift) the object.
+# - r_gripper (eq. 16) also pays for holding (grip_grasp) and lifting (grip_lift) the object, and
+#   pays for closing the claw only near the object (grip_close_radius).
+# - d(H, C) enters both sub-task rewards as tanh(10 d) (reach_shape=tanh): steep near the object.
 # - shorter episodes (200 steps, 4 s: the scripted grasp needs 3.3 s), tau = 10, gamma 0.97.
 mode: hierarchical
 tau: 10
@@ -19,6 +21,8 @@ env:
   hand_step: 0.01
   grip_grasp: 1.0
   grip_lift: 4.0
+  grip_close_radius: 0.03
+  reach_shape: tanh
 algo:
   windows_per_iter: 2
   gamma: 0.97

@@ -25,6 +25,7 @@ WRIST_TO_HAND = 0.098
 NUM_ARM_JOINTS = 4
 FINGER_OPEN = 0.04
 ACTION_MODES = ("joint", "cartesian")
+REACH_SHAPES = ("linear", "tanh")
 # Box the cartesian hand target is kept in (metres, arm base frame): above the table, within reach.
 WORKSPACE_LO = (0.08, -0.35, 0.005)
 WORKSPACE_HI = (0.50, 0.35, 0.30)
@@ -60,6 +61,9 @@ class GraspConfig:
   # trained on eq. 17 is paid for holding and lifting the object, not only for closing the claw.
   grip_grasp: float = 0.0  # + grip_grasp * grasped
   grip_lift: float = 0.0  # + grip_lift * grasped * min(lift / lift_height, 1)
+  # linear: d(H, C) enters eq. 15 and 16 as written | tanh: as tanh(reach_scale d), steep near the object
+  reach_shape: str = "linear"
+  grip_close_radius: float = 0.0  # > 0: eq. 16 claw term = c3 (d(FT1, FT2) - open width) within this d(H, C), 0 farther
   # Actions. joint (the paper's arm): 4 absolute joint-position targets + claw. cartesian: a move of
   # the hand target by up to hand_step metres per control step along x, y, z (the joints follow by
   # analytic inverse kinematics, claw kept pointing down) + claw.
@@ -81,6 +85,8 @@ class GraspConfig:
         ("grip_lift", self.grip_lift >= 0, ">= 0"),
         ("action_mode", self.action_mode in ACTION_MODES, f"one of {', '.join(ACTION_MODES)}"),
         ("hand_step", self.hand_step > 0, "> 0 (metres per control step)"),
+        ("reach_shape", self.reach_shape in REACH_SHAPES, f"one of {', '.join(REACH_SHAPES)}"),
+        ("grip_close_radius", self.grip_close_radius >= 0, ">= 0 (0: eq. 16 as written)"),
         ("object_x", self.object_x[0] <= self.object_x[1], "a (low, high) pair with low <= high"),
         ("object_y", self.object_y[0] <= self.object_y[1], "a (low, high) pair with low <= high"),
     ]
@@ -165,6 +171,10 @@ class GraspEnv(Env):
     self._pad_contacts = [np.flatnonzero(np.all(np.sort(geoms, axis=1) == sorted((p, obj)), axis=1)) for p in pads]
     if any(len(ids) == 0 for ids in self._pad_contacts):
       raise ValueError("arm_claw.xml: pads and object must be able to collide")
+    open_claw = mujoco.MjData(m)
+    open_claw.qpos[NUM_ARM_JOINTS : self._nq_robot] = FINGER_OPEN
+    mujoco.mj_kinematics(m, open_claw)
+    self._open_width = float(np.linalg.norm(open_claw.site_xpos[self._ft1] - open_claw.site_xpos[self._ft2]))
 
   # --- brax Env API -------------------------------------------------------------------------
 
@@ -270,13 +280,15 @@ class GraspEnv(Env):
     touching = [jnp.any(dist[ids] < 1e-3) for ids in self._pad_contacts]
     grasped = (touching[0] & touching[1]).astype(jnp.float32)
     lifted = grasped * (height >= cfg.lift_height)
-    r_reacher = rewards.reacher_reward(hand, obj)
+    scale = cfg.reach_scale if cfg.reach_shape == "tanh" else None
+    r_reacher = rewards.reacher_reward(hand, obj, scale)
     terms = {
         "reach": 1.0 - jnp.tanh(cfg.reach_scale * d),
         "grasp": grasped,
         "lift": grasped * jnp.clip(height / cfg.lift_height, 0.0, 1.0),
     }
-    r_gripper = (rewards.gripper_reward(hand, obj, ft1, ft2, cfg.c1, cfg.c2, cfg.c3, cfg.reach_eps)
+    r_gripper = (rewards.gripper_reward(hand, obj, ft1, ft2, cfg.c1, cfg.c2, cfg.c3, cfg.reach_eps, scale,
+                                        cfg.grip_close_radius or None, self._open_width)
                  + cfg.grip_grasp * terms["grasp"] + cfg.grip_lift * terms["lift"])
     reward = cfg.w_reach * terms["reach"] + cfg.w_grasp * terms["grasp"] + cfg.w_lift * terms["lift"]
     progress = data.time / (cfg.episode_length * cfg.ctrl_dt)
