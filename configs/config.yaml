@@ -5,9 +5,9 @@
 defaults:
   - env: grasp            # the task and its reward constants (configs/env/)
   - algo: ppo             # PPO/GAE settings of both levels (configs/algo/)
+  - _self_                # this file's keys; before the experiment, so that a preset overrides them
   - experiment: null      # optional preset overriding any of the above (configs/experiment/)
   - override hydra/job_logging: stdout   # log to the terminal; the run folder gets metrics, not logs
-  - _self_
 
 tau: 20                   # worker steps per manager decision (paper: 5, 10, 20); must divide env.episode_length
 envs: 512                 # parallel environments

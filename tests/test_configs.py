@@ -36,3 +36,20 @@ def test_yaml_keys_match_the_dataclasses():
   cfg = compose()
   assert set(cfg.env) == {f.name for f in dataclasses.fields(GraspConfig)}
   assert set(cfg.algo) | set(TRAIN_KEYS) | {"episode_length"} == {f.name for f in dataclasses.fields(TrainConfig)}
+
+
+@pytest.mark.parametrize("option", group_options("experiment"))
+def test_experiment_presets_override_the_defaults(option):
+  """Every key an experiment file sets reaches the composed config (config.yaml's own keys must not
+  win over the preset), and a command-line key still wins over the preset."""
+  from omegaconf import OmegaConf
+
+  preset = OmegaConf.load(os.path.join(CONFIG_DIR, "experiment", f"{option}.yaml"))
+  cfg = compose([f"experiment={option}"])
+  for key, value in OmegaConf.to_container(preset).items():
+    if isinstance(value, dict):
+      for sub, v in value.items():
+        assert cfg[key][sub] == v, f"{option}: {key}.{sub}"
+    else:
+      assert cfg[key] == value, f"{option}: {key}"
+  assert compose([f"experiment={option}", "tau=25"]).tau == 25
