@@ -16,23 +16,24 @@ from omegaconf import DictConfig, OmegaConf
 from hrl_mjx.train import CONFIG_DIR, UsageError, build_configs, enable_compilation_cache
 
 
-def evaluate(run_dir: str, episodes: int = 16, seed: int = 12345, checkpoint: str = "latest") -> dict:
-  """Run `episodes` deterministic episodes of the run's policy; returns (and writes) the summary."""
-  if not isinstance(episodes, int) or episodes <= 0:
-    raise UsageError(f"episodes={episodes!r} is invalid: must be an integer > 0")
+def check_run(run_dir: str, checkpoint: str = "latest") -> None:
+  """UsageError unless `run_dir` holds a run with the named checkpoint (latest | best)."""
   if checkpoint not in ("latest", "best"):
     raise UsageError(f"checkpoint={checkpoint!r} is invalid: must be one of latest, best")
-  cfg_path = os.path.join(run_dir, "config.yaml")
-  if not os.path.isfile(cfg_path) or not os.path.isdir(os.path.join(run_dir, "checkpoints", checkpoint)):
+  if not os.path.isfile(os.path.join(run_dir, "config.yaml")) or not os.path.isdir(
+      os.path.join(run_dir, "checkpoints", checkpoint)):
     raise UsageError(f"run_dir={run_dir!r} is invalid: must be a run folder with config.yaml and checkpoints/{checkpoint}")
-  train_cfg, env_cfg = build_configs(OmegaConf.load(cfg_path))
+
+
+def load_run(run_dir: str, checkpoint: str = "latest"):
+  """(trainer, state, step): the run's trainer, rebuilt from its config.yaml, and its checkpoint."""
+  check_run(run_dir, checkpoint)
+  train_cfg, env_cfg = build_configs(OmegaConf.load(os.path.join(run_dir, "config.yaml")))
 
   import jax
-  import numpy as np
 
   from hrl_mjx.checkpoint import Checkpointer
   from hrl_mjx.envs import GraspEnv
-  from hrl_mjx.rollout import EPISODE_FLAGS
   from hrl_mjx.trainer import make_trainer
 
   enable_compilation_cache()
@@ -40,6 +41,21 @@ def evaluate(run_dir: str, episodes: int = 16, seed: int = 12345, checkpoint: st
   ckpt = Checkpointer(run_dir)
   state, step = ckpt.restore(jax.jit(trainer.init)(jax.random.PRNGKey(train_cfg.seed)), which=checkpoint)
   ckpt.close()
+  return trainer, state, step
+
+
+def evaluate(run_dir: str, episodes: int = 16, seed: int = 12345, checkpoint: str = "latest") -> dict:
+  """Run `episodes` deterministic episodes of the run's policy; returns (and writes) the summary."""
+  if not isinstance(episodes, int) or episodes <= 0:
+    raise UsageError(f"episodes={episodes!r} is invalid: must be an integer > 0")
+  check_run(run_dir, checkpoint)
+
+  import jax
+  import numpy as np
+
+  from hrl_mjx.rollout import EPISODE_FLAGS
+
+  trainer, state, step = load_run(run_dir, checkpoint)
   wb, _ = jax.jit(trainer.evaluate, static_argnums=2)(state, jax.random.PRNGKey(seed), episodes)
   wb = jax.device_get(wb)
   alpha = np.asarray(wb.alpha)  # [T, episodes]

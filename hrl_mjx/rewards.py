@@ -13,13 +13,19 @@ def distance(a: jnp.ndarray, b: jnp.ndarray) -> jnp.ndarray:
 
 
 def shaped(d: jnp.ndarray, scale: float | None = None) -> jnp.ndarray:
-  """A distance as the rewards use it: d itself (scale None, the paper), or tanh(scale d), which is
-  steep near 0 and saturates at 1 far away (the reach shaping of MuJoCo Playground's manipulation tasks)."""
-  return d if scale is None else jnp.tanh(scale * d)
+  """A distance as the rewards use it: d itself (scale None, the paper), or tanh(scale d) - 1, which
+  is steep near 0 and saturates far away (the reach shaping of MuJoCo Playground's manipulation tasks).
+
+  The -1 makes the shaped term 0 far away instead of -1: eq. 15 becomes 1 - tanh(scale d) in [0, 1].
+  A constant changes no optimal policy of a fixed-length episode, but a reward near -1 on every step
+  gives value targets near -1 / (1 - gamma), which the critic needs hundreds of updates to reach while
+  the advantages are noise (measured: no learning in 300k CPU steps with it, see benchmarks/RESULTS.md).
+  """
+  return d if scale is None else jnp.tanh(scale * d) - 1.0
 
 
 def reacher_reward(hand_pos: jnp.ndarray, object_pos: jnp.ndarray, scale: float | None = None) -> jnp.ndarray:
-  """Eq. 15: r_reacher = -d(H, C) (or -tanh(scale d) with a shaping scale)."""
+  """Eq. 15: r_reacher = -d(H, C) (or 1 - tanh(scale d) with a shaping scale)."""
   return -shaped(distance(hand_pos, object_pos), scale)
 
 

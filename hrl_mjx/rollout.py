@@ -108,7 +108,8 @@ def make_rollout(env: Env, cfg: TrainConfig, worker: Level, manager: Level | Non
     return jnp.full(t.shape, cfg.flat_alpha)
 
   def rollout(worker_params, manager_params, normalizer, runner: Runner, key, deterministic=False,
-              windows: int = cfg.windows_per_iter):
+              windows: int = cfg.windows_per_iter, record_physics: bool = False):
+    """record_physics adds info["qpos"], info["qvel"] (the state each step reached) for rendering."""
 
     def worker_step(carry, key):
       r, alpha_window = carry
@@ -136,6 +137,8 @@ def make_rollout(env: Env, cfg: TrainConfig, worker: Level, manager: Level | Non
         info["subtask_rewards"] = nstate.info["subtask_rewards"]
       info |= {"episode_done": done, "ep_task_return": r.ep_task_return,
                "ep_blended_return": r.ep_blended_return, "ep_flags": r.ep_flags}
+      if record_physics:
+        info |= {"qpos": nstate.pipeline_state.qpos, "qvel": nstate.pipeline_state.qvel}
       batch = WorkerBatch(
           obs=state.obs, next_obs=nstate.obs, alpha=alpha, action=action, log_prob=log_prob,
           reward=live * (r_blend if cfg.worker_reward == "blended" else r_task),

@@ -45,7 +45,7 @@ class Trainer:
   init: Callable[[jax.Array], TrainState]
   iteration: Callable[[TrainState], tuple[TrainState, dict]]
   rollout: Callable
-  evaluate: Callable  # (state, key, num_envs episodes in parallel) -> per-step WorkerBatch
+  evaluate: Callable  # (state, key, num_envs episodes in parallel, physics=False) -> per-step WorkerBatch
   train: Callable[[jax.Array], tuple[TrainState, dict]]
 
 
@@ -172,13 +172,17 @@ def make_trainer(env: Env, cfg: TrainConfig) -> Trainer:
     new = TrainState(wp, mp, wo, mo, normalizer, runner, key, ts.iteration + 1)
     return new, metrics
 
-  def evaluate(ts: TrainState, key, num_envs: int):
-    """Deterministic episodes (policy means) from fresh resets: [episode_length, num_envs] batch."""
+  def evaluate(ts: TrainState, key, num_envs: int, physics: bool = False):
+    """Deterministic episodes (policy means) from fresh resets: [episode_length, num_envs] batch.
+
+    physics=True also returns the physics trajectory, info["qpos"] and info["qvel"] of the state
+    each step reached, for rendering (hrl_mjx.render); training never records it.
+    """
     ecfg = dataclasses.replace(cfg, envs=num_envs)
     erollout = make_rollout(env, ecfg, worker, manager)
     runner = init_runner(env, ecfg, key)
     _, wb, mb = erollout(ts.worker_params, ts.manager_params, ts.normalizer, runner, key,
-                         deterministic=True, windows=cfg.episode_length // cfg.tau)
+                         deterministic=True, windows=cfg.episode_length // cfg.tau, record_physics=physics)
     return wb, mb
 
   def train(key):

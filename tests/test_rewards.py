@@ -34,13 +34,13 @@ def test_gripper_indicator_is_strict():
 
 def test_tanh_shaping_and_close_radius_by_hand():
   """Beyond the paper: d(H, C) through tanh(scale d); closing pays only within close_radius."""
-  assert float(rewards.reacher_reward(H, C_FAR, scale=10.0)) == pytest.approx(-np.tanh(5.0))
-  assert float(rewards.reacher_reward(H, C_NEAR, scale=10.0)) == pytest.approx(-np.tanh(0.05), rel=1e-5)
+  assert float(rewards.reacher_reward(H, C_FAR, scale=10.0)) == pytest.approx(1 - np.tanh(5.0), abs=1e-6)
+  assert float(rewards.reacher_reward(H, C_NEAR, scale=10.0)) == pytest.approx(1 - np.tanh(0.05), rel=1e-5)
   kw = dict(c1=-1.0, c2=1.5, c3=-2.0, eps=0.02, scale=10.0, close_radius=0.03, open_width=0.09)
   near = rewards.gripper_reward(H, C_NEAR, FT1, FT2, **kw)  # inside the radius: closing by 3 cm pays
-  assert float(near) == pytest.approx(-np.tanh(0.05) + 1.5 - 2.0 * (0.06 - 0.09), rel=1e-5)
+  assert float(near) == pytest.approx(1 - np.tanh(0.05) + 1.5 - 2.0 * (0.06 - 0.09), rel=1e-5)
   far = rewards.gripper_reward(H, C_FAR, FT1, FT1, **kw)  # closed far away: no pay for it
-  assert float(far) == pytest.approx(-np.tanh(5.0), rel=1e-5)
+  assert float(far) == pytest.approx(1 - np.tanh(5.0), abs=1e-6)
   assert float(rewards.gripper_reward(H, C_FAR, FT1, FT2, **kw)) == float(far)  # nor a cost for open
 
 

@@ -5,7 +5,7 @@
 #   of setting absolute joint angles; one action step moves the hand at most hand_step metres.
 # - r_gripper (eq. 16) also pays for holding (grip_grasp) and lifting (grip_lift) the object, and
 #   pays for closing the claw only near the object (grip_close_radius).
-# - d(H, C) enters both sub-task rewards as tanh(10 d) (reach_shape=tanh): steep near the object.
+# - d(H, C) enters both sub-task rewards as tanh(10 d) - 1 (reach_shape=tanh): steep near the object.
 # - shorter episodes (200 steps, 4 s: the scripted grasp needs 3.3 s), tau = 10, gamma 0.97.
 mode: hierarchical
 tau: 10

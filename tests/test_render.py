@@ -1,0 +1,93 @@
+"""Rendering: the physics trajectory of trainer.evaluate, the CLI's filmstrip and video, bad input, MUJOCO_GL."""
+
+import os
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from cli_utils import cli
+from hrl_mjx import default_mujoco_gl
+
+EPISODES, LENGTH = 2, 50  # the trained fixture's episodes are 50 steps (cli_utils.TINY)
+W, H, STRIP = 160, 120, 6
+
+
+def test_evaluate_records_the_state_each_step_reached(trained):
+  """info["qpos"][t] is the state after step t: its robot joints are next_obs[t]'s, and it moves."""
+  import jax
+
+  from hrl_mjx.evaluate import load_run
+
+  trainer, state, _ = load_run(trained)
+  # The same call as render.trajectory, so that the compiled program is shared.
+  wb, _ = jax.jit(trainer.evaluate, static_argnums=(2, 3))(state, jax.random.PRNGKey(12345), EPISODES, True)
+  qpos, next_obs = np.asarray(wb.info["qpos"]), np.asarray(wb.next_obs)
+  assert qpos.shape == (LENGTH, EPISODES, trainer.env.mj_model.nq)
+  assert wb.info["qvel"].shape == (LENGTH, EPISODES, trainer.env.mj_model.nv)
+  np.testing.assert_allclose(qpos[..., :6], next_obs[..., :6], atol=1e-6)  # obs starts with the 6 robot joints
+  assert np.abs(qpos[-1, :, :4] - qpos[0, :, :4]).max() > 0.05  # the arm moved over the episode
+
+
+@pytest.fixture(scope="module")
+def rendered(trained, tmp_path_factory):
+  out = tmp_path_factory.mktemp("render") / "out"
+  proc = cli("hrl_mjx.render", f"run_dir={trained}", f"episodes={EPISODES}", f"out={out}", f"width={W}", f"height={H}",
+             f"strip_frames={STRIP}", "fps=25")
+  return out, proc
+
+
+def test_render_writes_a_filmstrip_row_per_episode(rendered):
+  out, proc = rendered
+  assert "filmstrip.png" in proc.stdout
+  strip = np.asarray(Image.open(out / "filmstrip.png").convert("RGB"))
+  assert strip.shape == (EPISODES * H, STRIP * W, 3)
+  tiles = strip.reshape(EPISODES, H, STRIP, W, 3).transpose(0, 2, 1, 3, 4)  # [episode, column, H, W, 3]
+  band = tiles[:, :, :12, :60]  # the printed "t=.. alpha=.." on a black band
+  assert np.all((band == 0).any(axis=(2, 3, 4))) and np.all((band > 200).any(axis=(2, 3, 4)))
+  scene = tiles[:, :, 30:].astype(int)  # below the text
+  assert np.abs(scene[:, 0] - scene[:, -1]).mean(axis=(1, 2, 3)).min() > 1.0  # the arm moves in each row
+  assert np.abs(scene[0, 0] - scene[1, 0]).mean() > 0.1  # two episodes, two object positions
+
+
+@pytest.mark.filterwarnings("ignore:os.fork")  # ffmpeg's subprocess
+def test_render_writes_a_video_of_every_step(rendered):
+  import imageio.v2 as imageio
+
+  out, _ = rendered
+  reader = imageio.get_reader(out / "episodes.mp4")
+  frames = np.stack(list(reader.iter_data())).astype(int)  # list(reader) asks len(), which is inf
+  meta = reader.get_meta_data()
+  reader.close()
+  assert frames.shape == (EPISODES * LENGTH, H, W, 3)
+  assert meta["fps"] == 25
+  scene = frames[:, 30:]
+  assert np.abs(scene[0] - scene[LENGTH - 1]).mean() > 1.0  # motion, well above H.264's noise
+  assert np.abs(scene[LENGTH - 1] - scene[LENGTH]).mean() > 0.1  # the second episode starts afresh
+
+
+@pytest.mark.parametrize("arg, key", [("width=161", "width"), ("episodes=0", "episodes"), ("camera=top", "camera"),
+                                      ("checkpoint=worst", "checkpoint"), ("epsiodes=2", "epsiodes")])
+def test_bad_input_one_line_exit_2_nothing_written(trained, tmp_path, arg, key):
+  proc = cli("hrl_mjx.render", f"run_dir={trained}", f"out={tmp_path / 'out'}", arg, check=False)
+  lines = [line for line in proc.stderr.splitlines() if line.strip()]
+  assert proc.returncode == 2 and len(lines) == 1 and key in lines[0], proc.stderr
+  assert not (tmp_path / "out").exists()
+
+
+def test_bad_run_dir_writes_nothing(tmp_path):
+  proc = cli("hrl_mjx.render", f"run_dir={tmp_path / 'none'}", check=False)
+  assert proc.returncode == 2 and "run_dir" in proc.stderr and not (tmp_path / "none").exists()
+
+
+@pytest.mark.parametrize("environ, libs, nvidia, expected", [
+    ({"MUJOCO_GL": "glfw"}, {"EGL", "OSMesa"}, False, None),  # the user's choice stands
+    ({"DISPLAY": ":0"}, {"EGL", "OSMesa"}, False, None),  # a screen: MuJoCo's default (glfw)
+    ({}, {"EGL", "OSMesa"}, True, "egl"),  # GPU
+    ({}, {"EGL", "OSMesa"}, False, "osmesa"),  # CPU with OSMesa
+    ({}, {"EGL"}, False, "egl"),  # CPU without OSMesa (this machine): Mesa's EGL
+    ({}, set(), False, None),
+])
+def test_default_mujoco_gl(environ, libs, nvidia, expected):
+  assert default_mujoco_gl(environ, "linux", lambda name: name if name in libs else None, nvidia) == expected
+  assert default_mujoco_gl(environ, "darwin", lambda name: name, nvidia) is None
