@@ -1,0 +1,251 @@
+"""Plots of run folders, one PNG each: total reward over training, alpha over training, alpha in the
+last evaluation episode; and a table of final figures for comparing settings.
+
+    python -m hrl_mjx.plots RUN_DIR [RUN_DIR ...] --out DIR
+
+Several folders (or one multirun folder, RUN_DIR/0, RUN_DIR/1, ...) are taken as seeds of one setting:
+a mean line with a min/max (or std) band; `--compare` draws one line per folder instead.
+In Python, `runs` is a folder, a list of folders (seeds of one setting) or a dict {label: folder or list}.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import sys
+from typing import Union
+
+import numpy as np
+from matplotlib.figure import Figure
+
+Runs = Union[str, "os.PathLike[str]", list, dict]
+BANDS = ("minmax", "std")
+LABEL_SKIP = {"run_dir", "resume", "overwrite", "seed", "log_every", "checkpoint_every"}  # never tell settings apart
+
+
+def read_metrics(run_dir) -> dict[str, np.ndarray]:
+  """RUN_DIR/metrics.csv as columns of floats (NaN where an iteration finished no episode)."""
+  with open(os.path.join(run_dir, "metrics.csv")) as f:
+    rows = list(csv.DictReader(f))
+  if not rows:
+    raise ValueError(f"{os.path.join(run_dir, 'metrics.csv')} holds no rows")
+  return {k: np.array([float(r[k]) if r[k] not in ("", None) else np.nan for r in rows]) for k in rows[0]}
+
+
+def read_alpha_trace(run_dir, episode: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+  """(t, alpha) of one episode of RUN_DIR/eval/alpha_trace.csv (written by hrl_mjx.evaluate); the last by default."""
+  with open(os.path.join(run_dir, "eval", "alpha_trace.csv")) as f:
+    rows = [(int(r["episode"]), int(r["t"]), float(r["alpha"])) for r in csv.DictReader(f)]
+  episode = max(e for e, _, _ in rows) if episode is None else episode
+  picked = sorted((t, a) for e, t, a in rows if e == episode)
+  if not picked:
+    raise ValueError(f"{run_dir}: eval/alpha_trace.csv has no episode {episode}")
+  t, alpha = np.array(picked).T
+  return t.astype(int), alpha
+
+
+def expand_runs(paths) -> list[str]:
+  """Run folders: a folder holding metrics.csv, or a multirun folder whose numbered jobs do."""
+  runs = []
+  for path in [paths] if isinstance(paths, (str, os.PathLike)) else paths:
+    path = os.fspath(path)
+    if os.path.isfile(os.path.join(path, "metrics.csv")):
+      runs.append(path)
+      continue
+    jobs = sorted((d for d in os.listdir(path) if d.isdigit() and os.path.isfile(os.path.join(path, d, "metrics.csv"))),
+                  key=int) if os.path.isdir(path) else []
+    if not jobs:
+      raise FileNotFoundError(f"{path!r} holds no metrics.csv (neither a run folder nor a multirun folder of runs)")
+    runs += [os.path.join(path, d) for d in jobs]
+  return runs
+
+
+def config_labels(runs: list[str]) -> list[str]:
+  """A label per run from the config keys whose values differ between the runs (e.g. 'tau=5 alpha_bias=0.5')."""
+  from omegaconf import OmegaConf
+
+  def flat(d, prefix=""):
+    out = {}
+    for k, v in d.items():
+      out |= flat(v, f"{prefix}{k}.") if isinstance(v, dict) else {f"{prefix}{k}": v}
+    return out
+
+  cfgs = []
+  for run in runs:
+    path = os.path.join(run, "config.yaml")
+    cfgs.append(flat(OmegaConf.to_container(OmegaConf.load(path), resolve=True)) if os.path.isfile(path) else {})
+  keys = sorted({k for c in cfgs for k in c} - LABEL_SKIP)
+  differ = [k for k in keys if len({repr(c.get(k)) for c in cfgs}) > 1]
+  labels = [" ".join(f"{k}={c.get(k)}" for k in differ) for c in cfgs]
+  return labels if all(labels) and len(set(labels)) == len(labels) else [os.path.normpath(r) for r in runs]
+
+
+def _groups(runs: Runs) -> dict[str, list[str]]:
+  if isinstance(runs, dict):
+    return {str(label): expand_runs(r) for label, r in runs.items()}
+  return {"": expand_runs(runs)}
+
+
+def seed_curve(runs: list[str], y: str, x: str = "episodes", band: str = "minmax"):
+  """(x, mean, low, high) of column `y` over the seeds `runs`, on the x values all of them reached.
+
+  Rows where `y` is NaN (no episode finished in that iteration) are dropped before interpolating.
+  band: minmax (the seeds' range) or std (mean +- one standard deviation).
+  """
+  if band not in BANDS:
+    raise ValueError(f"band={band!r} is invalid: must be one of {', '.join(BANDS)}")
+  curves = []
+  for run in runs:
+    m = read_metrics(run)
+    ok = np.isfinite(m[y]) & np.isfinite(m[x])
+    if ok.any():
+      curves.append((m[x][ok], m[y][ok]))
+  if not curves:
+    return (np.array([]),) * 4
+  lo_x, hi_x = max(c[0][0] for c in curves), min(c[0][-1] for c in curves)
+  grid = curves[0][0][(curves[0][0] >= lo_x) & (curves[0][0] <= hi_x)]
+  ys = np.stack([np.interp(grid, cx, cy) for cx, cy in curves])
+  mean = ys.mean(0)
+  if band == "std":
+    return grid, mean, mean - ys.std(0), mean + ys.std(0)
+  return grid, mean, ys.min(0), ys.max(0)
+
+
+def _axes(ax, title, xlabel, ylabel):
+  fig = None
+  if ax is None:
+    fig = Figure(figsize=(6.4, 4.0), layout="constrained")
+    ax = fig.add_subplot()
+  ax.set_title(title)
+  ax.set_xlabel(xlabel)
+  ax.set_ylabel(ylabel)
+  ax.grid(alpha=0.3)
+  return fig or ax.figure, ax
+
+
+def _finish(fig, ax, out, legend):
+  if legend:
+    ax.legend(fontsize="small")
+  if out is not None:
+    os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
+    fig.savefig(out, dpi=120)
+  return fig
+
+
+def plot_return(runs: Runs, out=None, band: str = "minmax", ax=None, title: str = "Total reward per episode") -> Figure:
+  """Episode return (the env's task reward summed over an episode) over training episodes."""
+  fig, ax = _axes(ax, title, "training episodes", "episode return")
+  groups = _groups(runs)
+  for label, members in groups.items():
+    x, mean, lo, hi = seed_curve(members, "episode_return", band=band)
+    n = len(members)
+    name = label or ("episode_return" if n == 1 else f"mean of {n} runs")
+    line, = ax.plot(x, mean, label=f"{name} ({n} seeds)" if label and n > 1 else name)
+    if n > 1:
+      ax.fill_between(x, lo, hi, color=line.get_color(), alpha=0.25, lw=0,
+                      label=None if label else ("min/max" if band == "minmax" else "+- std"))
+  return _finish(fig, ax, out, legend=True)
+
+
+def plot_alpha_training(runs: Runs, out=None, ax=None, title: str = "Manager's alpha during training") -> Figure:
+  """alpha_mean over training episodes with a +- alpha_std band (both averaged over seeds)."""
+  fig, ax = _axes(ax, title, "training episodes", "alpha")
+  for label, members in _groups(runs).items():
+    x, mean, _, _ = seed_curve(members, "alpha_mean")
+    _, std, _, _ = seed_curve(members, "alpha_std")
+    line, = ax.plot(x, mean, label=label or "alpha_mean")
+    ax.fill_between(x, np.clip(mean - std, 0, 1), np.clip(mean + std, 0, 1), color=line.get_color(), alpha=0.25, lw=0,
+                    label=None if label else "+- alpha_std")
+  ax.set_ylim(-0.02, 1.02)
+  return _finish(fig, ax, out, legend=True)
+
+
+def plot_alpha_eval(runs: Runs, out=None, episode: int | None = None, ax=None,
+                    title: str = "alpha in the last evaluation episode") -> Figure:
+  """alpha over the steps of one evaluation episode (eval/alpha_trace.csv), one line per run that has one."""
+  fig, ax = _axes(ax, title, "env step t", "alpha")
+  groups = _groups(runs)
+  drawn = 0
+  for label, members in groups.items():
+    members = [r for r in members if os.path.isfile(os.path.join(r, "eval", "alpha_trace.csv"))]
+    names = config_labels(members) if len(members) > 1 else [""] * len(members)
+    for run, name in zip(members, names):
+      t, alpha = read_alpha_trace(run, episode)
+      ax.step(t, alpha, where="post", label=" ".join(s for s in (label, name) if s) or None)
+      drawn += 1
+  if not drawn:
+    raise FileNotFoundError("no run has eval/alpha_trace.csv: run `python -m hrl_mjx.evaluate run_dir=RUN_DIR` first")
+  ax.set_ylim(-0.02, 1.02)
+  return _finish(fig, ax, out, legend=drawn > 1 or any(groups))
+
+
+def summary_table(runs: Runs, last: int = 10) -> list[dict]:
+  """One row per setting: seeds, final episode return (mean of the last `last` finite rows, then mean and
+  std over seeds), final alpha_mean and success_rate, and the evaluation's figures where eval/summary.json exists."""
+  rows = []
+  for label, members in _groups(runs).items():
+    finals = {k: [] for k in ("episode_return", "alpha_mean", "success_rate")}
+    evals = {k: [] for k in ("eval_success_rate", "eval_episode_return")}
+    for run in members:
+      m = read_metrics(run)
+      for k in finals:
+        v = m.get(k, np.array([np.nan]))
+        v = v[np.isfinite(v)][-last:]
+        finals[k].append(v.mean() if v.size else np.nan)
+      path = os.path.join(run, "eval", "summary.json")
+      if os.path.isfile(path):
+        with open(path) as f:
+          s = json.load(f)
+        evals["eval_success_rate"].append(s["success_rate"])
+        evals["eval_episode_return"].append(s["episode_return"])
+    row = {"setting": label, "runs": len(members), "env_steps": int(read_metrics(members[0])["env_steps"][-1])}
+    row["return"] = float(np.nanmean(finals["episode_return"]))
+    row["return_std"] = float(np.nanstd(finals["episode_return"]))
+    row["alpha_mean"] = float(np.nanmean(finals["alpha_mean"]))
+    row["success_rate"] = float(np.nanmean(finals["success_rate"]))
+    row |= {k: float(np.mean(v)) if v else None for k, v in evals.items()}
+    rows.append(row)
+  return rows
+
+
+def format_table(rows: list[dict]) -> str:
+  """summary_table's rows as a Markdown table."""
+  keys = list(rows[0])
+  fmt = lambda v: "-" if v is None else f"{v:.3f}" if isinstance(v, float) else str(v)  # noqa: E731
+  lines = ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
+  lines += ["| " + " | ".join(fmt(r[k]) for k in keys) + " |" for r in rows]
+  return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+  parser = argparse.ArgumentParser(prog="python -m hrl_mjx.plots", description=__doc__.split("\n\n")[0])
+  parser.add_argument("runs", nargs="+", metavar="RUN_DIR", help="run folders, or multirun folders of runs")
+  parser.add_argument("--out", help="folder for the PNGs (default: FIRST_RUN_DIR/plots)")
+  parser.add_argument("--band", choices=BANDS, default="minmax", help="band over seeds: min/max or mean +- std")
+  parser.add_argument("--compare", action="store_true", help="one line per run, labelled by the settings that differ")
+  args = parser.parse_args(argv)
+  try:
+    runs = expand_runs(args.runs)
+  except (FileNotFoundError, ValueError) as e:
+    print(f"error: RUN_DIR {e}", file=sys.stderr)
+    return 2
+  out = args.out or os.path.join(args.runs[0], "plots")
+  if os.path.exists(out) and not os.path.isdir(out):
+    print(f"error: --out {out!r} is a file, must be a folder", file=sys.stderr)
+    return 2
+  groups = dict(zip(config_labels(runs), runs)) if args.compare else runs
+  written = [os.path.join(out, "return.png"), os.path.join(out, "alpha_training.png")]
+  plot_return(groups, written[0], band=args.band)
+  plot_alpha_training(groups, written[1])
+  if any(os.path.isfile(os.path.join(r, "eval", "alpha_trace.csv")) for r in runs):
+    written.append(os.path.join(out, "alpha_eval.png"))
+    plot_alpha_eval(groups, written[-1])
+  print(format_table(summary_table(groups)))
+  print("wrote " + ", ".join(written))
+  return 0
+
+
+if __name__ == "__main__":
+  sys.exit(main())

@@ -1,0 +1,128 @@
+"""hrl_mjx.plots on small run folders written here (no training): curves, bands, labels, table, CLI."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from omegaconf import OmegaConf
+from PIL import Image
+
+from cli_utils import ROOT
+from hrl_mjx import plots
+
+EPISODES = np.array([32.0, 64.0, 96.0, 128.0])
+
+
+def write_run(path, returns, alpha_mean, alpha_std=(0.1, 0.1, 0.1, 0.1), tau=10, trace=None):
+  """A run folder as hrl_mjx.train and hrl_mjx.evaluate leave it (only the files plots reads)."""
+  os.makedirs(path, exist_ok=True)
+  with open(os.path.join(path, "metrics.csv"), "w") as f:
+    f.write("iteration,env_steps,episodes,episode_return,alpha_mean,alpha_std,success_rate\n")
+    for i, (e, r, a, s) in enumerate(zip(EPISODES, returns, alpha_mean, alpha_std)):
+      f.write(f"{i + 1},{(i + 1) * 1600},{e},{'nan' if r is None else r},{a},{s},{0.25 * i}\n")
+  OmegaConf.save(OmegaConf.create({"tau": tau, "seed": int(returns[0] or 0), "run_dir": path, "env": {"c1": -1.0}}),
+                 os.path.join(path, "config.yaml"))
+  if trace is not None:  # {episode: [alpha per step]}
+    os.makedirs(os.path.join(path, "eval"), exist_ok=True)
+    with open(os.path.join(path, "eval", "alpha_trace.csv"), "w") as f:
+      f.write("episode,t,alpha\n")
+      for e, alphas in trace.items():
+        f.writelines(f"{e},{t},{a}\n" for t, a in enumerate(alphas))
+    with open(os.path.join(path, "eval", "summary.json"), "w") as f:
+      json.dump({"success_rate": 0.5, "episode_return": 7.0}, f)
+  return str(path)
+
+
+@pytest.fixture
+def seeds(tmp_path):
+  """A multirun folder with two seeds; seed 1 finished no episode in iteration 2 (NaN return)."""
+  a = write_run(tmp_path / "sweep" / "0", [1.0, 2.0, 3.0, 4.0], [0.5, 0.6, 0.7, 0.8], trace={0: [0.1] * 4, 1: [0.9, 0.9, 0.2, 0.2]})
+  b = write_run(tmp_path / "sweep" / "1", [3.0, None, 5.0, 8.0], [0.3, 0.4, 0.5, 0.95], alpha_std=(0.2,) * 4)
+  return str(tmp_path / "sweep"), a, b
+
+
+def test_seed_curve_mean_and_bands_skip_nan_rows(seeds):
+  _, a, b = seeds
+  x, mean, lo, hi = plots.seed_curve([a, b], "episode_return")
+  np.testing.assert_array_equal(x, EPISODES)
+  b_interp = np.array([3.0, 4.0, 5.0, 8.0])  # the NaN row is interpolated between its neighbours
+  np.testing.assert_allclose(mean, (np.array([1, 2, 3, 4]) + b_interp) / 2)
+  np.testing.assert_allclose(lo, [1, 2, 3, 4])
+  np.testing.assert_allclose(hi, b_interp)
+  _, mean, lo, hi = plots.seed_curve([a, b], "episode_return", band="std")
+  np.testing.assert_allclose(hi - mean, np.abs(b_interp - [1, 2, 3, 4]) / 2)
+  np.testing.assert_allclose(mean - lo, hi - mean)
+  with pytest.raises(ValueError, match="band"):
+    plots.seed_curve([a], "episode_return", band="iqr")
+
+
+def test_plot_return_draws_mean_and_band_and_saves_png(seeds, tmp_path):
+  folder, a, b = seeds
+  out = tmp_path / "p" / "return.png"
+  fig = plots.plot_return(folder, out)  # the multirun folder stands for its two seeds
+  ax = fig.axes[0]
+  np.testing.assert_allclose(ax.lines[0].get_ydata(), [2.0, 3.0, 4.0, 6.0])
+  assert len(ax.collections) == 1  # the min/max band
+  assert Image.open(out).size == (768, 480)
+  single = plots.plot_return(a).axes[0]
+  assert len(single.collections) == 0 and list(single.lines[0].get_ydata()) == [1, 2, 3, 4]
+  labelled = plots.plot_return({"tau 5": a, "tau 10": [a, b]}).axes[0]
+  assert [t.get_text() for t in labelled.get_legend().get_texts()] == ["tau 5", "tau 10 (2 seeds)"]
+
+
+def test_plot_alpha_training_band_is_alpha_std_clipped(seeds, tmp_path):
+  _, _, b = seeds
+  ax = plots.plot_alpha_training(b, tmp_path / "alpha.png").axes[0]
+  np.testing.assert_allclose(ax.lines[0].get_ydata(), [0.3, 0.4, 0.5, 0.95])
+  band = ax.collections[0].get_paths()[0].vertices[:, 1]
+  assert band.max() == pytest.approx(1.0) and band.min() == pytest.approx(0.1)  # 0.95 + 0.2 clipped to 1
+  assert (tmp_path / "alpha.png").stat().st_size > 0
+
+
+def test_plot_alpha_eval_shows_the_last_episode(seeds, tmp_path):
+  _, a, b = seeds
+  ax = plots.plot_alpha_eval([a, b], tmp_path / "trace.png").axes[0]  # b has no trace: skipped
+  assert len(ax.lines) == 1
+  np.testing.assert_allclose(ax.lines[0].get_ydata(), [0.9, 0.9, 0.2, 0.2])
+  np.testing.assert_allclose(plots.plot_alpha_eval(a, episode=0).axes[0].lines[0].get_ydata(), [0.1] * 4)
+  with pytest.raises(FileNotFoundError, match="hrl_mjx.evaluate"):
+    plots.plot_alpha_eval(b)
+
+
+def test_config_labels_name_the_keys_that_differ(tmp_path):
+  runs = [write_run(tmp_path / f"r{t}", [1.0] * 4, [0.5] * 4, tau=t) for t in (5, 10)]
+  assert plots.config_labels(runs) == ["tau=5", "tau=10"]  # seed and run_dir differ too but are skipped
+  same = [write_run(tmp_path / f"s{i}", [float(i)] * 4, [0.5] * 4) for i in (1, 2)]
+  assert plots.config_labels(same) == [os.path.normpath(r) for r in same]
+
+
+def test_summary_table(seeds):
+  _, a, b = seeds
+  rows = plots.summary_table({"both": [a, b], "a": a}, last=2)
+  assert [r["setting"] for r in rows] == ["both", "a"] and rows[0]["runs"] == 2
+  assert rows[0]["return"] == pytest.approx(((3 + 4) / 2 + (5 + 8) / 2) / 2)  # last 2 finite rows per seed
+  assert rows[1]["return_std"] == 0 and rows[1]["eval_success_rate"] == 0.5 and rows[0]["env_steps"] == 6400
+  table = plots.format_table(rows)
+  assert table.splitlines()[0].startswith("| setting | runs") and len(table.splitlines()) == 4
+
+
+def test_cli_writes_three_pngs(seeds, tmp_path):
+  folder, _, _ = seeds
+  out = tmp_path / "figs"
+  proc = subprocess.run([sys.executable, "-m", "hrl_mjx.plots", folder, "--out", str(out), "--band", "std"],
+                        cwd=ROOT, capture_output=True, text=True, timeout=120)
+  assert proc.returncode == 0, proc.stderr
+  assert sorted(os.listdir(out)) == ["alpha_eval.png", "alpha_training.png", "return.png"]
+  assert "| setting |" in proc.stdout
+
+
+def test_cli_bad_run_dir_exit_2_nothing_written(tmp_path):
+  (tmp_path / "empty").mkdir()
+  proc = subprocess.run([sys.executable, "-m", "hrl_mjx.plots", str(tmp_path / "empty"), "--out", str(tmp_path / "o")],
+                        cwd=ROOT, capture_output=True, text=True, timeout=120)
+  lines = proc.stderr.strip().splitlines()
+  assert proc.returncode == 2 and len(lines) == 1 and "metrics.csv" in lines[0]
+  assert not (tmp_path / "o").exists()
