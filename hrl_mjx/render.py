@@ -93,7 +93,7 @@ def annotate(frame, text: str, font):
 
   img = Image.fromarray(frame)
   draw = ImageDraw.Draw(img)
-  left, top, right, bottom = draw.textbbox((4, 3), text, font=font)
+  _, _, right, bottom = draw.textbbox((4, 3), text, font=font)
   draw.rectangle((0, 0, right + 4, bottom + 3), fill=(0, 0, 0))
   draw.text((4, 3), text, fill=(255, 255, 255), font=font)
   return np.asarray(img)
@@ -143,6 +143,25 @@ class _VideoWriter:
     frames[0].save(self.path, save_all=True, append_images=frames[1:], duration=round(1000 / self.fps), loop=0)
 
 
+def frames(model, qpos, qvel=None, width: int = 320, height: int = 240, camera: str = "front"):
+  """Yield one RGB frame ([height, width, 3] uint8) per state: qpos [N, nq] (and qvel [N, nv]) of `model`,
+  a mujoco.MjModel such as GraspEnv.mj_model. Works for any states, e.g. fresh resets of a new scene."""
+  import mujoco
+
+  model, renderer = _renderer(model, width, height)
+  data = mujoco.MjData(model)
+  try:
+    for i in range(len(qpos)):
+      data.qpos[:] = qpos[i]
+      if qvel is not None:
+        data.qvel[:] = qvel[i]
+      mujoco.mj_forward(model, data)
+      renderer.update_scene(data, camera=-1 if camera == FREE_CAMERA else camera)
+      yield renderer.render()
+  finally:
+    renderer.close()
+
+
 def trajectory(run_dir: str, episodes: int = 2, seed: int = 12345, checkpoint: str = "latest"):
   """Deterministic episodes of the run's policy: (env, qpos [T, E, nq], qvel [T, E, nv], alpha [T, E], step)."""
   import jax
@@ -165,16 +184,12 @@ def render(run_dir: str, episodes: int = 2, seed: int = 12345, checkpoint: str =
   enable_compilation_cache()
 
   import mujoco
-  import numpy as np
   from PIL import Image
 
   # An OpenGL failure shows now, before minutes of compiling.
-  model, renderer = _renderer(mujoco.MjModel.from_xml_path(SCENE), width, height)
-  renderer.close()
+  _renderer(mujoco.MjModel.from_xml_path(SCENE), width, height)[1].close()
   env, qpos, qvel, alpha, step = trajectory(run_dir, episodes, seed, checkpoint)
   length = qpos.shape[0]
-  model, renderer = _renderer(env.mj_model, width, height)
-  data = mujoco.MjData(model)
   font = _font(height)
   picks = strip_indices(length, strip_frames)
   strip = Image.new("RGB", (len(picks) * width, episodes * height))
@@ -182,17 +197,12 @@ def render(run_dir: str, episodes: int = 2, seed: int = 12345, checkpoint: str =
   video = _VideoWriter(out, fps)
   try:
     for e in range(episodes):
-      for t in range(length):
-        data.qpos[:], data.qvel[:] = qpos[t, e], qvel[t, e]
-        mujoco.mj_forward(model, data)
-        renderer.update_scene(data, camera=-1 if camera == FREE_CAMERA else camera)
-        frame = renderer.render()
+      for t, frame in enumerate(frames(env.mj_model, qpos[:, e], qvel[:, e], width, height, camera)):
         video.append(annotate(frame, f"episode {e}  t={t}  alpha={alpha[t, e]:.2f}", font))
         if t in picks:
           strip.paste(Image.fromarray(annotate(frame, f"t={t} alpha={alpha[t, e]:.2f}", font)),
                       (picks.index(t) * width, e * height))
   finally:
-    renderer.close()
     video.close()
   filmstrip = os.path.join(out, "filmstrip.png")
   strip.save(filmstrip)

@@ -1,7 +1,5 @@
 """Rendering: the physics trajectory of trainer.evaluate, the CLI's filmstrip and video, bad input, MUJOCO_GL."""
 
-import os
-
 import numpy as np
 import pytest
 from PIL import Image
