@@ -35,7 +35,7 @@ def camera_names(model) -> list[str]:
 
 def check_args(run_dir: str, episodes: int, seed: int, checkpoint: str, fps: float, width: int, height: int,
                camera: str, strip_frames: int, out: str | None) -> None:
-  """UsageError naming the first bad argument; reads nothing but the run folder's listing."""
+  """UsageError naming the first bad argument; reads only the run folder's listing and the scene file."""
   def positive_int(key, value, top=None):
     if not isinstance(value, int) or isinstance(value, bool) or value <= 0 or (top and value > top):
       raise UsageError(f"{key}={value!r} is invalid: must be an integer in [1, {top}]" if top else
@@ -72,9 +72,13 @@ def _renderer(model, width: int, height: int):
     return model, mujoco.Renderer(model, height=height, width=width)
   except Exception as e:  # mujoco raises several kinds, all meaning: no OpenGL context
     first = (str(e).strip().splitlines() or [type(e).__name__])[0]
-    raise RenderError(f"no OpenGL context for MuJoCo (MUJOCO_GL={os.environ.get('MUJOCO_GL', 'unset')}): {first}; "
-                      "headless rendering needs EGL (Debian: libegl1 libgl1-mesa-dri) or OSMesa "
-                      "(libosmesa6, then MUJOCO_GL=osmesa), see the README") from None
+    wanted = os.environ.get("MUJOCO_GL", "unset")
+    used = getattr(getattr(mujoco, "GLContext", None), "__module__", "mujoco.none").rsplit(".", 1)[-1]
+    late = (f"MuJoCo was imported before hrl_mjx chose MUJOCO_GL={wanted} and uses {used}: import hrl_mjx "
+            "first, or set MUJOCO_GL before Python starts; " if used != wanted else "")
+    raise RenderError(f"no OpenGL context for MuJoCo (MUJOCO_GL={wanted}): {first}; {late}headless rendering needs "
+                      "EGL (Debian: libegl1 libgl1-mesa-dri) or OSMesa (libosmesa6, then MUJOCO_GL=osmesa), "
+                      "see the README") from None
 
 
 def _font(height: int):
@@ -122,14 +126,15 @@ class _VideoWriter:
       self._writer = None
     else:
       self.path = os.path.join(out, "episodes.mp4")
-      # ffmpeg runs as a subprocess (fork then exec at once), which JAX's fork warning does not concern.
-      warnings.filterwarnings("ignore", message=r"os\.fork\(\) was called", category=RuntimeWarning)
       self._writer = imageio.get_writer(self.path, fps=fps, codec="libx264", pixelformat="yuv420p",
                                         macro_block_size=2, quality=7)
 
   def append(self, frame):
     if self._writer is not None:
-      self._writer.append_data(frame)
+      # The first frame starts ffmpeg, a fork followed at once by an exec: not the fork JAX warns about.
+      with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=r"os\.fork\(\) was called", category=RuntimeWarning)
+        self._writer.append_data(frame)
     else:
       self._gif.append(frame)
 

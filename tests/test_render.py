@@ -89,3 +89,21 @@ def test_bad_run_dir_writes_nothing(tmp_path):
 def test_default_mujoco_gl(environ, libs, nvidia, expected):
   assert default_mujoco_gl(environ, "linux", lambda name: name if name in libs else None, nvidia) == expected
   assert default_mujoco_gl(environ, "darwin", lambda name: name, nvidia) is None
+
+
+def test_video_falls_back_to_gif_without_ffmpeg(tmp_path, monkeypatch):
+  import imageio_ffmpeg
+
+  from hrl_mjx.render import _VideoWriter
+
+  def missing():
+    raise RuntimeError("No ffmpeg exe could be found")
+
+  monkeypatch.setattr(imageio_ffmpeg, "get_ffmpeg_exe", missing)
+  video = _VideoWriter(str(tmp_path), fps=20)
+  for i in range(5):
+    video.append(np.full((H, W, 3), 40 * i, np.uint8))
+  video.close()
+  gif = Image.open(video.path)
+  assert video.path.endswith("episodes.gif") and gif.n_frames == 5 and gif.size == (W, H)
+  assert gif.info["duration"] == 50  # 1000 ms / 20 fps
