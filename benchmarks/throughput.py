@@ -45,8 +45,9 @@ def measure_ours(env, cfg: TrainConfig, iters: int) -> dict:
 
 
 def measure_brax(env, cfg: TrainConfig, iters: int) -> dict:
-  """Steps/s of brax's ppo.train at the settings of `cfg` (its own `training/sps` of the second
-  training epoch; the first one includes compile)."""
+  """Steps/s of brax's ppo.train at the settings of `cfg`: its own `training/sps` of the third of
+  three training epochs (the first includes compile; measured on CPU, the second compiles again,
+  as its inputs now come out of brax's pmap)."""
   brax_compat.install()
   from brax.training.agents.ppo import networks as ppo_networks
   from brax.training.agents.ppo import train as ppo
@@ -57,18 +58,18 @@ def measure_brax(env, cfg: TrainConfig, iters: int) -> dict:
   sps = []
   start = time.perf_counter()
   ppo.train(
-      environment=env, num_timesteps=2 * iters * per_step, episode_length=env.config.episode_length,
+      environment=env, num_timesteps=3 * iters * per_step, episode_length=env.config.episode_length,
       num_envs=cfg.envs, batch_size=batch_size, num_minibatches=cfg.num_minibatches, unroll_length=unroll,
       num_updates_per_batch=cfg.epochs, learning_rate=cfg.lr, entropy_cost=cfg.ent_coef,
       discounting=cfg.gamma, gae_lambda=cfg.gae_lambda, clipping_epsilon=cfg.clip_eps,
-      normalize_observations=True, num_evals=3, run_evals=False, seed=0,
+      normalize_observations=True, num_evals=4, run_evals=False, seed=0,
       progress_fn=lambda step, m: sps.append(m["training/sps"]),
       network_factory=functools.partial(ppo_networks.make_ppo_networks, policy_hidden_layer_sizes=cfg.worker_hidden,
                                         value_hidden_layer_sizes=cfg.worker_hidden))
   wall = time.perf_counter() - start
-  epoch_s = iters * per_step / sps[1]
-  return {"compile_s": round(wall - 2 * epoch_s, 2), "iter_s": round(epoch_s / iters, 4),
-          "steps_per_s": round(sps[1], 1)}
+  epoch_s = iters * per_step / sps[-1]
+  return {"compile_s": round(wall - 3 * epoch_s, 2), "iter_s": round(epoch_s / iters, 4),
+          "steps_per_s": round(sps[-1], 1)}
 
 
 def main(argv=None):

@@ -44,6 +44,38 @@ def load_run(run_dir: str, checkpoint: str = "latest"):
   return trainer, state, step
 
 
+def summarize(wb) -> dict:
+  """Success rates, return and alpha of a batch of evaluation episodes (a host WorkerBatch [T, episodes])."""
+  import numpy as np
+
+  from hrl_mjx.rollout import EPISODE_FLAGS
+
+  alpha = np.asarray(wb.alpha)  # [T, episodes]
+  flags = np.asarray(wb.info["ep_flags"])[-1]  # ever reached / grasped / lifted
+  return {
+      "episodes": int(alpha.shape[1]), "episode_length": int(alpha.shape[0]),
+      "episode_return": float(np.mean(wb.info["ep_task_return"][-1])),
+      "success_rate": float(np.mean(wb.info["success"][-1])),
+      **{f"{k}_rate": float(np.mean(flags[:, i])) for i, k in enumerate(EPISODE_FLAGS)},
+      "alpha_start": float(alpha[0].mean()), "alpha_end": float(alpha[-1].mean()),
+      "final_hand_object_dist": float(np.mean(wb.info["hand_object_dist"][-1])),
+  }
+
+
+def write_eval(run_dir: str, summary: dict, alpha) -> None:
+  """RUN_DIR/eval/summary.json and alpha_trace.csv (episode,t,alpha) from alpha [T, episodes]."""
+  import numpy as np
+
+  out = os.path.join(run_dir, "eval")
+  os.makedirs(out, exist_ok=True)
+  steps, episodes = alpha.shape
+  ep, t = np.meshgrid(np.arange(episodes), np.arange(steps), indexing="ij")
+  np.savetxt(os.path.join(out, "alpha_trace.csv"), np.stack([ep.ravel(), t.ravel(), alpha.T.ravel()], 1),
+             fmt=["%d", "%d", "%.6f"], delimiter=",", header="episode,t,alpha", comments="")
+  with open(os.path.join(out, "summary.json"), "w") as f:
+    json.dump(summary, f, indent=1)
+
+
 def evaluate(run_dir: str, episodes: int = 16, seed: int = 12345, checkpoint: str = "latest") -> dict:
   """Run `episodes` deterministic episodes of the run's policy; returns (and writes) the summary."""
   if not isinstance(episodes, int) or episodes <= 0:
@@ -53,32 +85,11 @@ def evaluate(run_dir: str, episodes: int = 16, seed: int = 12345, checkpoint: st
   import jax
   import numpy as np
 
-  from hrl_mjx.rollout import EPISODE_FLAGS
-
   trainer, state, step = load_run(run_dir, checkpoint)
   wb, _ = jax.jit(trainer.evaluate, static_argnums=2)(state, jax.random.PRNGKey(seed), episodes)
-  wb = jax.device_get(wb)
-  alpha = np.asarray(wb.alpha)  # [T, episodes]
-  flags = np.asarray(wb.info["ep_flags"])[-1]  # ever reached / grasped / lifted
-  summary = {
-      "run_dir": os.path.abspath(run_dir), "checkpoint": checkpoint, "step": int(step),
-      "episodes": episodes, "episode_length": int(alpha.shape[0]),
-      "episode_return": float(np.mean(wb.info["ep_task_return"][-1])),
-      "success_rate": float(np.mean(wb.info["success"][-1])),
-      **{f"{k}_rate": float(np.mean(flags[:, i])) for i, k in enumerate(EPISODE_FLAGS)},
-      "alpha_start": float(alpha[0].mean()), "alpha_end": float(alpha[-1].mean()),
-      "final_hand_object_dist": float(np.mean(wb.info["hand_object_dist"][-1])),
-  }
-  out = os.path.join(run_dir, "eval")
-  os.makedirs(out, exist_ok=True)
-  t_idx, ep_idx = np.meshgrid(np.arange(alpha.shape[0]), np.arange(episodes), indexing="ij")
-  rows = np.stack([ep_idx.T.ravel(), t_idx.T.ravel()], axis=1)
-  with open(os.path.join(out, "alpha_trace.csv"), "w") as f:
-    f.write("episode,t,alpha\n")
-    for (e, t), a in zip(rows, alpha.T.ravel()):
-      f.write(f"{e},{t},{a:.6f}\n")
-  with open(os.path.join(out, "summary.json"), "w") as f:
-    json.dump(summary, f, indent=1)
+  summary = {"run_dir": os.path.abspath(run_dir), "checkpoint": checkpoint, "step": int(step)}
+  summary |= summarize(jax.device_get(wb))
+  write_eval(run_dir, summary, np.asarray(wb.alpha))
   return summary
 
 

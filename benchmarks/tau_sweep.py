@@ -1,0 +1,139 @@
+"""The paper's experiments (section 5.2) and the flat baselines, several seeds each: one summary table.
+
+    python benchmarks/tau_sweep.py --quick                        # CPU, tiny: minutes
+    python benchmarks/tau_sweep.py --seeds 4                      # the paper's budget: 2M steps, 500-step episodes
+    python benchmarks/tau_sweep.py --seeds 4 --steps 20000000     # the long budget
+
+Cells: experiment 1 (plain alpha) and experiment 2 (biased alpha, b = 0.5, N = 100) at every tau, and
+the flat baselines once (flat PPO on the task reward, on a fixed blend alpha = 0.5 and on a linear
+schedule alpha from 1 to 0), all at the same budget and seeds. The seeds of one cell train in one
+jitted computation (`jax.vmap` of `Trainer.train` over PRNG keys); every cell runs in a fresh
+process, so compile caches and device memory do not leak between cells.
+
+Each seed is written as a run folder (config.yaml, metrics.csv, eval/summary.json,
+eval/alpha_trace.csv) under OUT/<cell>/<seed>, so `python -m hrl_mjx.plots OUT/<cell>` and the
+notebooks read it like any run. The summary goes to OUT/summary.json and benchmarks/results/.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import subprocess
+import sys
+import time
+
+sys.path.insert(0, os.path.dirname(__file__))
+from common import report  # noqa: E402
+
+EXPERIMENTS = {"exp1": ["experiment=paper_exp1"], "exp2": ["experiment=paper_exp2"]}
+BASELINES = {
+    "flat_task": ["experiment=flat_task"],
+    "flat_blend05": ["mode=flat", "flat_reward=blended", "flat_alpha=0.5"],
+    "flat_linear": ["mode=flat", "flat_reward=blended", "flat_alpha_schedule=linear"],
+}
+QUICK = ["envs=16", "env.episode_length=40", "algo.windows_per_iter=2", "algo.worker_hidden=[32,32]",
+         "algo.manager_hidden=[16]", "algo.num_minibatches=2"]
+FIELDS = ("episode_return", "success_rate", "reached_rate", "grasped_rate", "lifted_rate", "alpha_start", "alpha_end")
+
+
+def run_cell(name: str, overrides: list[str], seeds: int, eval_episodes: int, out: str) -> dict:
+  """Train `seeds` seeds of one setting in one vmapped computation, evaluate each, write run folders."""
+  import jax
+  import numpy as np
+  from omegaconf import OmegaConf
+
+  from hrl_mjx.envs import GraspEnv
+  from hrl_mjx.evaluate import summarize, write_eval
+  from hrl_mjx.train import build_configs, compose, enable_compilation_cache
+  from hrl_mjx.trainer import make_trainer
+
+  enable_compilation_cache()
+  cfg = compose(overrides)
+  train_cfg, env_cfg = build_configs(cfg)
+  trainer = make_trainer(GraspEnv(env_cfg), train_cfg)
+  keys = jax.numpy.stack([jax.random.PRNGKey(s) for s in range(seeds)])  # seed s = the CLI's seed=s
+  start = time.perf_counter()
+  states, metrics = jax.block_until_ready(jax.jit(jax.vmap(trainer.train))(keys))
+  train_s = time.perf_counter() - start
+  evaluate = jax.jit(jax.vmap(lambda s, k: trainer.evaluate(s, k, eval_episodes)[0]))
+  wb = jax.device_get(evaluate(states, jax.random.split(jax.random.PRNGKey(12345), seeds)))
+  metrics = jax.device_get(metrics)
+  per_iter = train_cfg.steps_per_iter
+  seed_rows = []
+  for s in range(seeds):
+    folder = os.path.join(out, name, str(s))
+    os.makedirs(folder, exist_ok=True)
+    OmegaConf.save(OmegaConf.merge(cfg, {"seed": s, "run_dir": folder}), os.path.join(folder, "config.yaml"))
+    cols = {k: np.asarray(v[s]) for k, v in metrics.items()}
+    iters = len(cols["episodes"])
+    with open(os.path.join(folder, "metrics.csv"), "w", newline="") as f:
+      w = csv.writer(f)
+      w.writerow(["iteration", "env_steps", "episodes", *cols])
+      episodes = np.cumsum(cols["episodes"])
+      for i in range(iters):
+        w.writerow([i + 1, (i + 1) * per_iter, float(episodes[i]), *(float(cols[k][i]) for k in cols)])
+    wb_s = jax.tree.map(lambda x: x[s], wb)
+    summary = {"run_dir": os.path.abspath(folder), "step": iters * per_iter} | summarize(wb_s)
+    write_eval(folder, summary, np.asarray(wb_s.alpha))
+    seed_rows.append(summary)
+  total = train_cfg.num_iterations * per_iter * seeds
+  row = {"cell": name, "tau": train_cfg.tau, "mode": train_cfg.mode, "seeds": seeds,
+         "env_steps": train_cfg.num_iterations * per_iter}
+  for k in FIELDS:
+    vals = np.array([r[k] for r in seed_rows])
+    row[k] = round(float(vals.mean()), 3)
+    row[k + "_sd"] = round(float(vals.std()), 3)
+  row |= {"wall_s": round(train_s, 1), "steps_per_s": round(total / train_s, 1)}
+  with open(os.path.join(out, name, "cell.json"), "w") as f:
+    json.dump(row, f, indent=1)
+  return row
+
+
+def main(argv=None):
+  p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+  p.add_argument("--taus", type=int, nargs="+", default=[5, 10, 20])
+  p.add_argument("--seeds", type=int, default=3)
+  p.add_argument("--steps", type=int, default=2_000_000, help="env steps per seed (paper: 4000 episodes of 500)")
+  p.add_argument("--baseline-tau", type=int, default=20, help="window length (rollout = windows * tau) of the flat baselines")
+  p.add_argument("--eval-episodes", type=int, default=256)
+  p.add_argument("--no-baselines", action="store_true")
+  p.add_argument("--quick", action="store_true", help="tiny sizes for a CPU smoke run")
+  p.add_argument("--out", default="runs/tau_sweep")
+  p.add_argument("--cell", nargs=2, metavar=("NAME", "OVERRIDES_JSON"), help=argparse.SUPPRESS)
+  p.add_argument("overrides", nargs="*", help="extra config overrides for every cell, e.g. envs=1024")
+  args = p.parse_args(argv)
+  if args.cell:  # one cell, in its own process (spawned below)
+    row = run_cell(args.cell[0], json.loads(args.cell[1]), args.seeds, args.eval_episodes, args.out)
+    print(json.dumps(row))
+    return [row]
+  if args.quick:
+    args.taus, args.seeds, args.steps, args.eval_episodes = [5, 10], 2, 1280, 8
+    args.baseline_tau = 10
+  extra = (QUICK if args.quick else []) + args.overrides + [f"total_steps={args.steps}"]
+  cells = [(f"{e}_tau{t}", o + [f"tau={t}"]) for t in args.taus for e, o in EXPERIMENTS.items()]
+  if not args.no_baselines:
+    cells += [(b, o + [f"tau={args.baseline_tau}"]) for b, o in BASELINES.items()]
+  if os.path.exists(os.path.join(args.out, "summary.json")):
+    sys.exit(f"error: out={args.out!r} already holds a sweep (summary.json): pass another --out")
+  rows = []
+  for name, overrides in cells:
+    cmd = [sys.executable, os.path.abspath(__file__), "--cell", name, json.dumps(overrides + extra),
+           "--seeds", str(args.seeds), "--eval-episodes", str(args.eval_episodes), "--out", args.out]
+    print(f"[{len(rows) + 1}/{len(cells)}] {name}: {' '.join(overrides)}", flush=True)
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    if proc.returncode != 0:
+      sys.exit(f"error: cell {name} failed (exit {proc.returncode}):\n{proc.stderr[-3000:]}")
+    rows.append(json.loads(proc.stdout.strip().splitlines()[-1]))
+  path = report("tau_sweep", rows, os.path.join(args.out, "summary.json"), steps=args.steps,
+                overrides=args.overrides, quick=args.quick)
+  if not args.quick:
+    report("tau_sweep", rows, None, steps=args.steps, overrides=args.overrides)
+  print(f"plots: python -m hrl_mjx.plots {args.out}/<cell> --out DIR")
+  return rows, path
+
+
+if __name__ == "__main__":
+  main()
