@@ -56,7 +56,10 @@ def run_cell(name: str, overrides: list[str], seeds: int, eval_episodes: int, ou
   trainer = make_trainer(GraspEnv(env_cfg), train_cfg)
   keys = jax.numpy.stack([jax.random.PRNGKey(s) for s in range(seeds)])  # seed s = the CLI's seed=s
   start = time.perf_counter()
-  states, metrics = jax.block_until_ready(jax.jit(jax.vmap(trainer.train))(keys))
+  train = jax.jit(jax.vmap(trainer.train)).lower(keys).compile()  # ahead of time: compile timed apart
+  compile_s = time.perf_counter() - start
+  start = time.perf_counter()
+  states, metrics = jax.block_until_ready(train(keys))
   train_s = time.perf_counter() - start
   evaluate = jax.jit(jax.vmap(lambda s, k: trainer.evaluate(s, k, eval_episodes)[0]))
   wb = jax.device_get(evaluate(states, jax.random.split(jax.random.PRNGKey(12345), seeds)))
@@ -86,7 +89,7 @@ def run_cell(name: str, overrides: list[str], seeds: int, eval_episodes: int, ou
     vals = np.array([r[k] for r in seed_rows])
     row[k] = round(float(vals.mean()), 3)
     row[k + "_sd"] = round(float(vals.std()), 3)
-  row |= {"wall_s": round(train_s, 1), "steps_per_s": round(total / train_s, 1)}
+  row |= {"compile_s": round(compile_s, 1), "train_s": round(train_s, 1), "steps_per_s": round(total / train_s, 1)}
   with open(os.path.join(out, name, "cell.json"), "w") as f:
     json.dump(row, f, indent=1)
   return row
