@@ -86,13 +86,16 @@ def main(argv=None):
   p.add_argument("--quick", action="store_true", help="tiny sizes for a CPU smoke run")
   p.add_argument("--out", default=None)
   args = p.parse_args(argv)
-  if args.quick:
-    args.envs, args.tau, args.windows, args.hidden, args.iters, args.episode_length = [8], 5, 2, [16], 1, 20
+  manager_hidden = (64, 64)
+  if args.quick:  # the tests' tiny CLI config (tests/cli_utils.py TINY): its compiled iteration is cached
+    args.envs, args.tau, args.windows, args.hidden, args.iters, args.episode_length = [32], 10, 5, [64, 64], 1, 50
+    args.minibatches, args.epochs, manager_hidden = 4, 4, (16,)
   env = GraspEnv(episode_length=args.episode_length)
   rows = []
   for n in args.envs:
     cfg = TrainConfig(envs=n, tau=args.tau, windows_per_iter=args.windows, num_minibatches=args.minibatches,
-                      epochs=args.epochs, worker_hidden=tuple(args.hidden), episode_length=args.episode_length)
+                      epochs=args.epochs, worker_hidden=tuple(args.hidden), manager_hidden=manager_hidden,
+                      episode_length=args.episode_length)
     found = {}
     if "raw" not in args.skip:
       raw = env_measure(env, n, args.tau * args.windows)

@@ -14,7 +14,7 @@ def test_throughput_quick_compares_all_trainers(tmp_path):
   assert [r["trainer"] for r in rows] == ["raw env.step", "hierarchical", "flat", "brax ppo.train"]
   by = {r["trainer"]: r for r in rows}
   for r in rows:
-    assert r["envs"] == 8 and r["steps_per_s"] > 0 and r["iter_s"] > 0
+    assert r["envs"] == 32 and r["steps_per_s"] > 0 and r["iter_s"] > 0
   for name in ("hierarchical", "flat"):
     assert by[name]["vs_raw"] == round(by[name]["steps_per_s"] / by["raw env.step"]["steps_per_s"], 3)
     assert by[name]["vs_brax"] == round(by[name]["steps_per_s"] / by["brax ppo.train"]["steps_per_s"], 3)
