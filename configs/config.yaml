@@ -28,6 +28,11 @@ checkpoint_every: 10      # iterations between `latest` checkpoints (one is also
 run_dir: runs/${now:%Y-%m-%d_%H-%M-%S}  # where config, metrics, TensorBoard events and checkpoints go
 resume: null              # a run folder to continue from its latest checkpoint (its config is reused)
 overwrite: false          # allow training into a run_dir that already holds a run
+devices: null             # data parallelism: null uses all local devices (GPUs), N the first N; envs and the minibatches must split evenly over them
+distributed:              # several hosts: one process per host, all started with the same command (README: several GPUs / several hosts)
+  coordinator_address: ${oc.env:JAX_COORDINATOR_ADDRESS,null}   # host:port of process 0, reachable from every host; or env JAX_COORDINATOR_ADDRESS
+  num_processes: ${oc.decode:${oc.env:JAX_NUM_PROCESSES,1}}      # processes in the run (1: single host); or env JAX_NUM_PROCESSES
+  process_id: ${oc.decode:${oc.env:JAX_PROCESS_ID,0}}            # this process, 0 .. num_processes - 1 (0 writes the run folder); or env JAX_PROCESS_ID
 
 hydra:
   run:

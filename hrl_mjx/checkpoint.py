@@ -7,7 +7,11 @@ import os
 
 import absl.logging
 import jax
+import numpy as np
 import orbax.checkpoint as ocp
+from brax.training.types import UInt64
+
+from hrl_mjx import distributed
 
 absl.logging.set_verbosity(absl.logging.WARNING)  # orbax logs every save at INFO
 
@@ -22,41 +26,89 @@ def _drop_empty(tree):
   return jax.tree.map(lambda x: None if getattr(x, "size", 1) == 0 else x, tree)
 
 
+def _numpy_tree(tree):
+  """numpy leaves throughout: orbax refuses process-local jax arrays in a multi-process run. brax's
+  UInt64 (the normaliser's counter) turns numpy back into jax arrays whenever it is rebuilt, so it
+  is written as the dict {hi, lo}: the same names on disk, and it restores into a UInt64."""
+  def host(x):
+    return {"hi": np.asarray(x.hi), "lo": np.asarray(x.lo)} if isinstance(x, UInt64) else np.asarray(x)
+  return jax.tree.map(host, tree, is_leaf=lambda x: isinstance(x, UInt64))
+
+
+def _spans_devices(tree) -> bool:
+  return any(len(x.sharding.device_set) > 1 for x in jax.tree.leaves(tree) if isinstance(x, jax.Array))
+
+
 class Checkpointer:
   """RUN_DIR/checkpoints/{latest,best}: one step kept in each, written synchronously.
 
   Synchronous writes keep the saved buffers safe from the donation of the next jitted iteration;
   orbax writes into a temporary folder and renames it, so an interrupted save leaves the previous
   checkpoint loadable.
+
+  A state spread over several devices is saved as whole numpy arrays, so any device count can load
+  it. In a multi-process run every process calls save and restore, but only process 0 touches the
+  folder: save gathers the whole state to it, restore reads there and broadcasts to the others. So
+  the folder need not be shared between hosts.
   """
 
   def __init__(self, run_dir: str, best_metric: str = "episode_return"):
     root = os.path.join(os.path.abspath(run_dir), "checkpoints")
     self.best_metric = best_metric
+    self.primary = distributed.is_primary()
+    self.latest = self.best = None
+    self._best_value = -math.inf
+    if not self.primary:
+      return
+    # Else orbax's managers would wait at barriers for processes that never call them.
+    only_here = (ocp.options.MultiprocessingOptions(primary_host=0, active_processes={0})
+                 if distributed.multi_process() else ocp.options.MultiprocessingOptions())
     self.latest = ocp.CheckpointManager(
         os.path.join(root, "latest"),
-        options=ocp.CheckpointManagerOptions(max_to_keep=1, enable_async_checkpointing=False, create=True))
+        options=ocp.CheckpointManagerOptions(max_to_keep=1, enable_async_checkpointing=False, create=True,
+                                             multiprocessing_options=only_here))
     self.best = ocp.CheckpointManager(
         os.path.join(root, "best"),
         options=ocp.CheckpointManagerOptions(
             max_to_keep=1, enable_async_checkpointing=False, create=True,
-            best_fn=lambda m: m[best_metric], best_mode="max"))
+            best_fn=lambda m: m[best_metric], best_mode="max", multiprocessing_options=only_here))
     step = self.best.best_step()
     self._best_value = self.best.metrics(step)[best_metric] if step is not None else -math.inf
 
   def save(self, step: int, state, metrics: dict | None = None) -> None:
-    state = _drop_empty(state)
-    self.latest.save(step, args=ocp.args.StandardSave(state), force=True)
-    value = (metrics or {}).get(self.best_metric)
-    if value is not None and math.isfinite(value) and value > self._best_value:
-      self.best.save(step, args=ocp.args.StandardSave(state), metrics={self.best_metric: float(value)}, force=True)
-      self._best_value = float(value)
+    if distributed.multi_process() or _spans_devices(state):
+      # Whole numpy arrays: orbax would record a sharded array's devices, and the checkpoint would
+      # then load only with a target on that topology. A collective: every process gets here.
+      state = _numpy_tree(distributed.fetch(state))
+    if self.primary:
+      state = _drop_empty(state)
+      self.latest.save(step, args=ocp.args.StandardSave(state), force=True)
+      value = (metrics or {}).get(self.best_metric)
+      if value is not None and math.isfinite(value) and value > self._best_value:
+        self.best.save(step, args=ocp.args.StandardSave(state), metrics={self.best_metric: float(value)}, force=True)
+        self._best_value = float(value)
+    distributed.barrier("saved")  # the others wait for the write (a no-op for one process)
 
   def latest_step(self) -> int | None:
     return self.latest.latest_step()
 
   def restore(self, like, which: str = "latest"):
-    """Restore into the structure of `like` (a TrainState of the same config)."""
+    """Restore into the structure and placement of `like` (a TrainState of the same config)."""
+    if not distributed.multi_process():
+      return self._restore(like, which)
+    host = jax.tree.map(lambda x: np.zeros(x.shape, x.dtype), like)
+    restored, step, error = host, 0, None
+    if self.primary:
+      try:
+        restored, step = self._restore(host, which)
+      except CheckpointError as e:
+        error = e
+    if distributed.any_process(error is not None):  # every process stops, not only process 0
+      raise error or CheckpointError("process 0 could not load the checkpoint (its error says why)")
+    restored, step = distributed.broadcast((restored, np.asarray(step)), self.primary)
+    return distributed.place(restored, jax.tree.map(lambda x: x.sharding, like)), int(step)
+
+  def _restore(self, like, which: str):
     mgr = self.latest if which == "latest" else self.best
     step = mgr.latest_step() if which == "latest" else mgr.best_step()
     if step is None:
@@ -71,5 +123,6 @@ class Checkpointer:
       raise CheckpointError(f"checkpoint {mgr.directory}/{step} cannot be loaded ({type(e).__name__}: {first})") from e
 
   def close(self):
-    self.latest.close()
-    self.best.close()
+    if self.primary:
+      self.latest.close()
+      self.best.close()

@@ -132,3 +132,32 @@ class TrainConfig:
   @property
   def sees_alpha(self) -> bool:
     return self.worker_sees_alpha and self.worker_reward == "blended"
+
+
+@dataclasses.dataclass(frozen=True)
+class LaunchConfig:
+  """Where a run trains, not what it trains: the devices, and this process's place in a multi-host
+  run. Resume takes it from the current command line, never from the saved run."""
+
+  devices: int | None = None  # local devices per process: None all of them, N the first N
+  coordinator_address: str | None = None  # host:port of process 0 (multi-host only)
+  num_processes: int = 1  # processes (hosts) in the run
+  process_id: int = 0  # this process, in [0, num_processes); 0 writes the run folder
+
+  def validate(self) -> None:
+    def need(key, ok, allowed):
+      if not ok:
+        raise ConfigError(f"{key}={getattr(self, key.rsplit('.', 1)[-1])!r} is invalid: must be {allowed}")
+
+    def is_int(x):
+      return isinstance(x, int) and not isinstance(x, bool)
+
+    need("devices", self.devices is None or (is_int(self.devices) and self.devices > 0), "null or an integer > 0")
+    need("distributed.num_processes", is_int(self.num_processes) and self.num_processes > 0, "an integer > 0")
+    need("distributed.process_id", is_int(self.process_id) and 0 <= self.process_id < self.num_processes,
+         f"an integer in [0, num_processes - 1 = {self.num_processes - 1}]")
+    if self.num_processes > 1:
+      address = self.coordinator_address
+      need("distributed.coordinator_address",
+           isinstance(address, str) and address.rpartition(":")[0] != "" and address.rpartition(":")[2].isdigit(),
+           "host:port of process 0 when num_processes > 1")

@@ -26,6 +26,7 @@ TRAIN_KEYS = ("tau", "envs", "total_steps", "seed", "mode", "alpha_bias", "bias_
               "manager_reward", "worker_sees_alpha", "flat_reward", "flat_alpha", "flat_alpha_schedule",
               "log_every", "checkpoint_every")
 RUN_KEYS = ("run_dir", "resume", "overwrite")
+LAUNCH_KEYS = ("devices", "distributed")  # where to train; resume takes them from the current command
 RUN_MARKERS = ("metrics.csv", "checkpoints", "config.yaml")  # a folder holding any of these holds a run
 
 
@@ -75,10 +76,10 @@ def build_configs(cfg: DictConfig):
   from hrl_mjx.envs.grasp import GraspConfig
 
   raw = OmegaConf.to_container(cfg, resolve=True)
-  unknown = sorted(set(raw) - set(TRAIN_KEYS) - set(RUN_KEYS) - {"env", "algo", "experiment"})
+  unknown = sorted(set(raw) - set(TRAIN_KEYS) - set(RUN_KEYS) - set(LAUNCH_KEYS) - {"env", "algo", "experiment"})
   if unknown:
     raise UsageError(f"unknown key {unknown[0]!r}: allowed top-level keys are "
-                     f"{', '.join(sorted(TRAIN_KEYS + RUN_KEYS + ('env', 'algo')))}")
+                     f"{', '.join(sorted(TRAIN_KEYS + RUN_KEYS + LAUNCH_KEYS + ('env', 'algo')))}")
   env_values = dict(raw["env"])
   for key in ("object_x", "object_y", "home_hand"):
     if key in env_values:
@@ -94,7 +95,40 @@ def build_configs(cfg: DictConfig):
     train_cfg = TrainConfig.from_dict(values)
   except ConfigError as e:
     raise UsageError(str(e)) from None
+  build_launch(cfg)
   return train_cfg, env_cfg
+
+
+def build_launch(cfg: DictConfig):
+  """LaunchConfig (devices, multi-host settings) of a composed config; UsageError naming the key.
+  Run folders of older versions lack the keys: one process, all its devices."""
+  from hrl_mjx.config import ConfigError, LaunchConfig
+
+  dist = OmegaConf.to_container(cfg.distributed, resolve=True) if cfg.get("distributed") is not None else {}
+  unknown = sorted(set(dist) - {"coordinator_address", "num_processes", "process_id"})
+  if unknown:
+    raise UsageError(f"unknown key 'distributed.{unknown[0]}': allowed are coordinator_address, num_processes, process_id")
+  launch = LaunchConfig(devices=cfg.get("devices"), **dist)
+  try:
+    launch.validate()
+  except ConfigError as e:
+    raise UsageError(str(e)) from None
+  return launch
+
+
+def join_devices(launch, train_cfg) -> list:
+  """Join the other processes (multi-host), then the devices to train on, checked against the batch
+  sizes; UsageError before anything is compiled. Imports jax."""
+  from hrl_mjx import distributed
+  from hrl_mjx.config import ConfigError
+
+  distributed.initialize(launch)
+  try:
+    devices = distributed.select_devices(launch.devices)
+    distributed.check_batch(train_cfg, len(devices))
+  except ConfigError as e:
+    raise UsageError(str(e)) from None
+  return devices
 
 
 def holds_run(path: str) -> bool:
@@ -108,11 +142,15 @@ def resolve_resume(cfg: DictConfig, overrides: list[str]) -> DictConfig:
     raise UsageError(f"resume={folder!r} is invalid: must be a run folder holding config.yaml and checkpoints")
   saved = OmegaConf.load(os.path.join(folder, "config.yaml"))
   changed = {o.split("=", 1)[0].lstrip("+") for o in overrides} - {"resume"}
+  changed = {k for k in changed if k.split(".", 1)[0] not in LAUNCH_KEYS}
   allowed = {"total_steps", "log_every", "checkpoint_every"}
   if changed - allowed:
-    raise UsageError(f"{sorted(changed - allowed)[0]} cannot change on resume: allowed are {', '.join(sorted(allowed))}")
+    raise UsageError(f"{sorted(changed - allowed)[0]} cannot change on resume: allowed are "
+                     f"{', '.join(sorted(allowed | set(LAUNCH_KEYS)))}")
   for key in changed:
     saved[key] = cfg[key]
+  for key in LAUNCH_KEYS:  # the same run may continue on other devices or hosts
+    saved[key] = cfg.get(key)
   saved.resume = folder
   saved.run_dir = folder
   return saved
@@ -135,39 +173,46 @@ def run(cfg: DictConfig | dict, run_dir: str | None = None, progress: bool = Tru
   """
   cfg = cfg if isinstance(cfg, DictConfig) else OmegaConf.create(cfg)
   train_cfg, env_cfg = build_configs(cfg)
+  launch = build_launch(cfg)
   run_dir = run_dir or cfg.run_dir
   resuming = bool(cfg.get("resume"))
-  check_run_dir(run_dir, resuming, cfg.get("overwrite", False))
+  primary = launch.process_id == 0  # only process 0 reads and writes the run folder
+  if primary:
+    check_run_dir(run_dir, resuming, cfg.get("overwrite", False))
 
   # Heavy imports only after the input is known to be good.
   import jax
 
   enable_compilation_cache()
+  devices = join_devices(launch, train_cfg)
   import numpy as np
   from tensorboardX import SummaryWriter
   from tqdm.auto import tqdm
 
+  from hrl_mjx import distributed
   from hrl_mjx.checkpoint import Checkpointer
   from hrl_mjx.envs import GraspEnv
-  from hrl_mjx.trainer import make_trainer
 
-  env = GraspEnv(env_cfg)
-  trainer = make_trainer(env, train_cfg)
-  state = jax.jit(trainer.init)(jax.random.PRNGKey(train_cfg.seed))
-  os.makedirs(run_dir, exist_ok=True)
+  with distributed.local_devices_first():
+    env = GraspEnv(env_cfg)
+  dp = distributed.data_parallel(env, train_cfg, devices)  # one device: plain jit, as ever
+  state = dp.init(jax.random.PRNGKey(train_cfg.seed))
+  if primary:
+    os.makedirs(run_dir, exist_ok=True)
   ckpt = Checkpointer(run_dir)
   if resuming:
     state, _ = ckpt.restore(state)  # before anything is written: a damaged checkpoint changes nothing
-  OmegaConf.save(cfg, os.path.join(run_dir, "config.yaml"), resolve=True)
-  iteration = jax.jit(trainer.iteration, donate_argnums=0)
+  if primary:
+    OmegaConf.save(cfg, os.path.join(run_dir, "config.yaml"), resolve=True)
+  iteration = dp.iteration
   start = int(state.iteration)
   total = train_cfg.num_iterations
   per_iter = train_cfg.steps_per_iter
 
   csv_path = os.path.join(run_dir, "metrics.csv")
-  writer = SummaryWriter(os.path.join(run_dir, "tb"))
+  writer = SummaryWriter(os.path.join(run_dir, "tb")) if primary else None
   rows, fields, episodes = [], None, 0.0
-  if resuming and os.path.exists(csv_path):
+  if primary and resuming and os.path.exists(csv_path):
     with open(csv_path) as f:
       kept = [r for r in csv.DictReader(f) if int(r["iteration"]) <= start]
     fields = list(kept[0]) if kept else None
@@ -177,10 +222,12 @@ def run(cfg: DictConfig | dict, run_dir: str | None = None, progress: bool = Tru
         w.writeheader()
         w.writerows(kept)
     episodes = float(kept[-1]["episodes"]) if kept else 0.0
+  if resuming:
+    episodes = float(distributed.broadcast(np.asarray(episodes), primary))  # process 0 read the CSV
 
   stop = _StopOnSignal()
   bar = tqdm(total=total * per_iter, initial=start * per_iter, unit="step", unit_scale=True,
-             disable=not progress, dynamic_ncols=True, desc=f"{train_cfg.mode} tau={train_cfg.tau}")
+             disable=not (progress and primary), dynamic_ncols=True, desc=f"{train_cfg.mode} tau={train_cfg.tau}")
   last = time.perf_counter()
   compile_s = None
   saved_at = start if resuming else None
@@ -198,37 +245,46 @@ def run(cfg: DictConfig | dict, run_dir: str | None = None, progress: bool = Tru
       row |= {k: float(v) for k, v in metrics.items() if k != "episodes"}
       bad = [k for k in row if k.endswith("_loss") and not math.isfinite(row[k])]
       bad += ["parameters"] if row["params_finite"] != 1.0 else []
+      kept_msg = f"the last good checkpoint (iteration {saved_at}) is kept" if saved_at else "no checkpoint was written yet"
       if bad:
-        kept_msg = f"the last good checkpoint (iteration {saved_at}) is kept" if saved_at else "no checkpoint was written yet"
         raise TrainingDiverged(f"non-finite {bad[0]} at iteration {it + 1}: training stopped; {kept_msg} in {run_dir}")
       if (it + 1) % train_cfg.log_every == 0 or it + 1 == total:
-        if fields is None:
-          fields = list(row)
-          with open(csv_path, "w", newline="") as f:
-            csv.DictWriter(f, fieldnames=fields).writeheader()
-        with open(csv_path, "a", newline="") as f:
-          csv.DictWriter(f, fieldnames=fields, extrasaction="ignore").writerow(row)
-        for k, v in row.items():
-          if k != "iteration" and np.isfinite(v):
-            writer.add_scalar(k, v, row["env_steps"])
+        if primary:
+          if fields is None:
+            fields = list(row)
+            with open(csv_path, "w", newline="") as f:
+              csv.DictWriter(f, fieldnames=fields).writeheader()
+          with open(csv_path, "a", newline="") as f:
+            csv.DictWriter(f, fieldnames=fields, extrasaction="ignore").writerow(row)
+          for k, v in row.items():
+            if k != "iteration" and np.isfinite(v):
+              writer.add_scalar(k, v, row["env_steps"])
         rows.append(row)
-      if (it + 1) % train_cfg.checkpoint_every == 0 or it + 1 == total or stop.signum:
+      stopping = distributed.any_process(stop.signum)  # a signal to any process stops them all
+      if (it + 1) % train_cfg.checkpoint_every == 0 or it + 1 == total or stopping:
+        differ = distributed.replicas_differ(state)  # None for one process
+        if differ:
+          raise TrainingDiverged(f"the processes' copies of state{differ} differ at iteration {it + 1}: "
+                                 f"training stopped; {kept_msg} in {run_dir}")
         ckpt.save(it + 1, state, row)
         saved_at = it + 1
       bar.update(per_iter)
       bar.set_postfix(sps=f"{row['sps']:,.0f}", ret=f"{row['episode_return']:.2f}",
                       alpha=f"{row['alpha_mean']:.2f}", refresh=False)
-      if stop.signum:
+      if stopping:
         bar.close()
-        print(f"stopped by signal {stop.signum} after iteration {it + 1}: checkpoint written; "
-              f"continue with: python -m hrl_mjx.train resume={run_dir}", file=sys.stderr)
+        if primary:
+          how = f"signal {stop.signum}" if stop.signum else "a signal to another process"
+          print(f"stopped by {how} after iteration {it + 1}: checkpoint written; "
+                f"continue with: python -m hrl_mjx.train resume={run_dir}", file=sys.stderr)
         break
   finally:
     stop.restore()
     bar.close()
-    writer.close()
+    if writer is not None:
+      writer.close()
     ckpt.close()
-  if compile_s is not None and progress:
+  if compile_s is not None and progress and primary:
     print(f"run folder: {run_dir}  (first iteration incl. compile: {compile_s:.1f} s)")
   return run_dir, rows
 
@@ -322,8 +378,11 @@ def prevalidate(argv: list[str]) -> None:
     cfg = compose(overrides)
     if cfg.resume:
       cfg = resolve_resume(cfg, overrides)
-    build_configs(cfg)
-    check_run_dir(cfg.run_dir, bool(cfg.resume), cfg.overwrite)
+    train_cfg, _ = build_configs(cfg)
+    launch = build_launch(cfg)
+    if launch.process_id == 0:  # the other processes leave the run folder to process 0
+      check_run_dir(cfg.run_dir, bool(cfg.resume), cfg.overwrite)
+    join_devices(launch, train_cfg)  # the device count is known only now; nothing is compiled yet
   except UsageError as e:
     _fail(e, 2)
   except Exception as e:  # Hydra's and OmegaConf's own errors: an unknown group option, bad syntax

@@ -58,8 +58,12 @@ def _optimizer(cfg: TrainConfig, lr: float):
   return optax.chain(optax.clip_by_global_norm(cfg.max_grad_norm), adam)
 
 
-def _ppo_update(level: networks.Level, tx, cfg: TrainConfig, ent_coef: float, params, opt_state, batch: dict, key):
-  """PPO epochs over shuffled minibatches of a flat batch ([N, ...] arrays). Mean loss terms."""
+def _ppo_update(level: networks.Level, tx, cfg: TrainConfig, ent_coef: float, params, opt_state, batch: dict, key,
+                shard_minibatches=None):
+  """PPO epochs over shuffled minibatches of a flat batch ([N, ...] arrays). Mean loss terms.
+
+  `shard_minibatches` places each epoch's [M, N/M, ...] minibatches (hrl_mjx.distributed splits the
+  N/M axis over the devices, so that each computes the gradient of its share)."""
   n = batch["mask"].shape[0]
   m = cfg.num_minibatches
 
@@ -80,6 +84,8 @@ def _ppo_update(level: networks.Level, tx, cfg: TrainConfig, ent_coef: float, pa
   def epoch(carry, k):
     perm = jax.random.permutation(k, n)
     mbs = jax.tree.map(lambda x: x[perm].reshape((m, n // m) + x.shape[1:]), batch)
+    if shard_minibatches is not None:
+      mbs = shard_minibatches(mbs)
     return jax.lax.scan(minibatch_step, carry, mbs)
 
   (params, opt_state), terms = jax.lax.scan(epoch, (params, opt_state), jax.random.split(key, cfg.epochs))
@@ -125,7 +131,8 @@ def episode_metrics(wb: WorkerBatch) -> dict:
   return out
 
 
-def make_trainer(env: Env, cfg: TrainConfig) -> Trainer:
+def make_trainer(env: Env, cfg: TrainConfig, shard_minibatches: Callable | None = None) -> Trainer:
+  """`shard_minibatches`: see _ppo_update; None (one device) leaves the program as it is."""
   obs_size = env.observation_size
   worker = networks.make_worker(obs_size + int(cfg.sees_alpha), env.action_size, cfg.worker_hidden, cfg.init_log_std)
   manager = networks.make_manager(obs_size, cfg.manager_hidden) if cfg.hierarchical else None
@@ -155,14 +162,15 @@ def make_trainer(env: Env, cfg: TrainConfig) -> Trainer:
         worker, ts.worker_params, worker_input(cfg, norm(wb.obs), wb.alpha),
         worker_input(cfg, norm(wb.next_obs), wb.alpha), wb.action, wb.log_prob, wb.reward,
         wb.termination, wb.done, wb.mask, cfg.gamma, cfg)
-    wp, wo, w_terms = _ppo_update(worker, worker_tx, cfg, cfg.ent_coef, ts.worker_params, ts.worker_opt, w_batch, k_w)
+    wp, wo, w_terms = _ppo_update(worker, worker_tx, cfg, cfg.ent_coef, ts.worker_params, ts.worker_opt, w_batch, k_w,
+                                   shard_minibatches)
     metrics = episode_metrics(wb) | _stats_terms("worker", w_terms)
     mp, mo = ts.manager_params, ts.manager_opt
     if manager is not None:
       m_batch = _level_batch(
           manager, mp, norm(mb.obs), norm(mb.next_obs), mb.alpha, mb.log_prob, mb.reward,
           mb.termination, mb.done, jnp.ones_like(mb.reward), cfg.manager_discount, cfg)
-      mp, mo, m_terms = _ppo_update(manager, manager_tx, cfg, cfg.manager_ent_coef, mp, mo, m_batch, k_m)
+      mp, mo, m_terms = _ppo_update(manager, manager_tx, cfg, cfg.manager_ent_coef, mp, mo, m_batch, k_m, shard_minibatches)
       metrics |= _stats_terms("manager", m_terms)
       metrics |= {"manager_return": mb.reward.mean()}
     metrics |= {"alpha_mean": ppo.masked_mean(wb.alpha, wb.mask),
