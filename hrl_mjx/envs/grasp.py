@@ -61,7 +61,7 @@ class GraspConfig:
   # trained on eq. 17 is paid for holding and lifting the object, not only for closing the claw.
   grip_grasp: float = 0.0  # + grip_grasp * grasped
   grip_lift: float = 0.0  # + grip_lift * grasped * min(lift / lift_height, 1)
-  # linear: d(H, C) enters eq. 15 and 16 as written | tanh: as tanh(reach_scale d), steep near the object
+  # linear: d(H, C) enters eq. 15 and 16 as written | tanh: as tanh(reach_scale d) - 1, steep near the object
   reach_shape: str = "linear"
   grip_close_radius: float = 0.0  # > 0: eq. 16 claw term = c3 (d(FT1, FT2) - open width) within this d(H, C), 0 farther
   # Actions. joint (the paper's arm): 4 absolute joint-position targets + claw. cartesian: a move of
@@ -224,15 +224,16 @@ class GraspEnv(Env):
   def step(self, state: State, action: jax.Array) -> State:
     action = jnp.clip(action, -1.0, 1.0)
     info = dict(state.info)
-    if self._cartesian:
+    lo, hi = self._ctrl_lo, self._ctrl_hi
+    if self._cartesian:  # move the hand target; the arm's joint targets follow by IK
       target = jnp.clip(state.info["hand_target"] + self.config.hand_step * action[:3],
                         jnp.asarray(WORKSPACE_LO), jnp.asarray(WORKSPACE_HI))
       info["hand_target"] = target
-      lo, hi = self._ctrl_lo[:NUM_ARM_JOINTS], self._ctrl_hi[:NUM_ARM_JOINTS]
-      arm = 2.0 * (arm_ik(target) - lo) / (hi - lo) - 1.0
-      action = jnp.concatenate([jnp.clip(arm, -1.0, 1.0), action[3:]])
-    ctrl_action = jnp.concatenate([action, action[-1:]])  # one claw command drives both fingers
-    ctrl = self._ctrl_lo + (ctrl_action + 1.0) * 0.5 * (self._ctrl_hi - self._ctrl_lo)
+      arm = arm_ik(target)
+    else:
+      arm = lo[:NUM_ARM_JOINTS] + (action[:NUM_ARM_JOINTS] + 1.0) * 0.5 * (hi - lo)[:NUM_ARM_JOINTS]
+    claw = lo[NUM_ARM_JOINTS:] + (action[-1] + 1.0) * 0.5 * (hi - lo)[NUM_ARM_JOINTS:]  # one command, both fingers
+    ctrl = jnp.clip(jnp.concatenate([arm, claw]), lo, hi)
     data0 = state.pipeline_state.replace(ctrl=ctrl)
     data = jax.lax.fori_loop(0, self.config.n_substeps, lambda _, d: mjx.step(self.mjx_model, d), data0)
     # Physics that blows up ends this episode only: keep the last finite state, flag it.
