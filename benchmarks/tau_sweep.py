@@ -5,12 +5,13 @@
     python benchmarks/tau_sweep.py --seeds 4 --steps 20000000     # the long budget
 
 Cells: experiment 1 (plain alpha) and experiment 2 (biased alpha, b = 0.5, N = 100) at every tau, and
-the flat baselines once (flat PPO on the task reward, on a fixed blend alpha = 0.5 and on a linear
-schedule alpha from 1 to 0), all at the same budget and seeds. The seeds of one cell train in one
+the baselines once (flat PPO on the task reward, on a fixed blend alpha = 0.5 and on a linear
+schedule alpha from 1 to 0; Klimek et al.'s two frozen skills under a hard-choice manager, its skills
+pre-trained first as two more flat cells), all at the same budget and seeds. The seeds of one cell train in one
 jitted computation (`jax.vmap` of `Trainer.train` over PRNG keys); every cell runs in a fresh
 process, so compile caches and device memory do not leak between cells.
 
-Each seed is written as a run folder (config.yaml, metrics.csv, eval/summary.json,
+Each seed is written as a run folder (config.yaml, metrics.csv, checkpoints/latest, eval/summary.json,
 eval/alpha_trace.csv) under OUT/<cell>/<seed>, so `python -m hrl_mjx.plots OUT/<cell>` and the
 notebooks read it like any run. The summary goes to OUT/summary.json and benchmarks/results/.
 """
@@ -34,6 +35,10 @@ BASELINES = {
     "flat_blend05": ["mode=flat", "flat_reward=blended", "flat_alpha=0.5"],
     "flat_linear": ["mode=flat", "flat_reward=blended", "flat_alpha_schedule=linear"],
 }
+# Klimek et al. (paper section 3): two skills pre-trained as flat runs, then frozen under a manager
+# that picks one every tau = 8 steps. Seed s of the manager uses the skills of seed s.
+SKILLS = {"klimek_reacher": ["experiment=klimek_reacher"], "klimek_gripper": ["experiment=klimek_gripper"]}
+KLIMEK = {"klimek": ["experiment=klimek"]}
 QUICK = ["envs=16", "env.episode_length=40", "algo.windows_per_iter=2", "algo.worker_hidden=[32,32]",
          "algo.manager_hidden=[16]", "algo.num_minibatches=2"]
 FIELDS = ("episode_return", "success_rate", "reached_rate", "grasped_rate", "lifted_rate", "alpha_start", "alpha_end")
@@ -45,21 +50,30 @@ def run_cell(name: str, overrides: list[str], seeds: int, eval_episodes: int, ou
   import numpy as np
   from omegaconf import OmegaConf
 
+  from hrl_mjx.checkpoint import Checkpointer
   from hrl_mjx.envs import GraspEnv
   from hrl_mjx.evaluate import summarize, write_eval
+  from hrl_mjx.skills import load_skill
   from hrl_mjx.train import build_configs, compose, enable_compilation_cache
   from hrl_mjx.trainer import make_trainer
 
   enable_compilation_cache()
+  if name in KLIMEK:  # seed 0's skills give the structure; every seed gets its own below
+    overrides = overrides + [f"{k}_run={os.path.join(out, 'klimek_' + k, '0')}" for k in ("reacher", "gripper")]
   cfg = compose(overrides)
   train_cfg, env_cfg = build_configs(cfg)
   trainer = make_trainer(GraspEnv(env_cfg), train_cfg)
   keys = jax.numpy.stack([jax.random.PRNGKey(s) for s in range(seeds)])  # seed s = the CLI's seed=s
+  states = jax.jit(jax.vmap(trainer.init))(keys)
+  if train_cfg.frozen_skills:
+    skills = [{k: load_skill(os.path.join(out, f"klimek_{k}", str(s))).params for k in ("reacher", "gripper")}
+              for s in range(seeds)]
+    states = states.replace(worker_params=jax.tree.map(lambda *x: jax.numpy.stack(x), *skills))
   start = time.perf_counter()
-  train = jax.jit(jax.vmap(trainer.train)).lower(keys).compile()  # ahead of time: compile timed apart
+  train = jax.jit(jax.vmap(trainer.train_from)).lower(states).compile()  # ahead of time: compile timed apart
   compile_s = time.perf_counter() - start
   start = time.perf_counter()
-  states, metrics = jax.block_until_ready(train(keys))
+  states, metrics = jax.block_until_ready(train(states))
   train_s = time.perf_counter() - start
   evaluate = jax.jit(jax.vmap(lambda s, k: trainer.evaluate(s, k, eval_episodes)[0]))
   wb = jax.device_get(evaluate(states, jax.random.split(jax.random.PRNGKey(12345), seeds)))
@@ -78,6 +92,9 @@ def run_cell(name: str, overrides: list[str], seeds: int, eval_episodes: int, ou
       episodes = np.cumsum(cols["episodes"])
       for i in range(iters):
         w.writerow([i + 1, (i + 1) * per_iter, float(episodes[i]), *(float(cols[k][i]) for k in cols)])
+    ckpt = Checkpointer(folder)  # the final state: `python -m hrl_mjx.render run_dir=<folder>` reads it
+    ckpt.save(iters, jax.tree.map(lambda x: x[s], states))
+    ckpt.close()
     wb_s = jax.tree.map(lambda x: x[s], wb)
     summary = {"run_dir": os.path.abspath(folder), "step": iters * per_iter} | summarize(wb_s)
     write_eval(folder, summary, np.asarray(wb_s.alpha))
@@ -103,6 +120,7 @@ def main(argv=None):
   p.add_argument("--baseline-tau", type=int, default=20, help="window length (rollout = windows * tau) of the flat baselines")
   p.add_argument("--eval-episodes", type=int, default=256)
   p.add_argument("--no-baselines", action="store_true")
+  p.add_argument("--only", nargs="+", metavar="CELL", help="run only these cells (names as in the table, e.g. klimek_reacher)")
   p.add_argument("--quick", action="store_true", help="tiny sizes for a CPU smoke run")
   p.add_argument("--out", default="runs/tau_sweep")
   p.add_argument("--cell", nargs=2, metavar=("NAME", "OVERRIDES_JSON"), help=argparse.SUPPRESS)
@@ -118,7 +136,13 @@ def main(argv=None):
   extra = (QUICK if args.quick else []) + args.overrides + [f"total_steps={args.steps}"]
   cells = [(f"{e}_tau{t}", o + [f"tau={t}"]) for t in args.taus for e, o in EXPERIMENTS.items()]
   if not args.no_baselines:
-    cells += [(b, o + [f"tau={args.baseline_tau}"]) for b, o in BASELINES.items()]
+    cells += [(b, o + [f"tau={args.baseline_tau}"]) for b, o in (BASELINES | SKILLS).items()]
+    cells += list(KLIMEK.items())  # after its skills; tau = 8 from its config
+  if args.only:
+    unknown = sorted(set(args.only) - {name for name, _ in cells})
+    if unknown:
+      sys.exit(f"error: --only {unknown[0]!r} is not a cell: cells are {', '.join(name for name, _ in cells)}")
+    cells = [(name, o) for name, o in cells if name in args.only]
   if os.path.exists(os.path.join(args.out, "summary.json")):
     sys.exit(f"error: out={args.out!r} already holds a sweep (summary.json): pass another --out")
   rows = []

@@ -19,6 +19,9 @@ bias_after: 100           # N of section 4, counted in env steps since the episo
 lr: 3.0e-4                # worker learning rate (Adam)
 manager_lr: 3.0e-4        # manager learning rate (Adam)
 manager_reward: task      # what the manager's window reward sums: task (env reward) | blended (eq. 17, the worker's)
+manager_action: beta      # beta: alpha in (0, 1) from a Beta (the paper) | choice: alpha in {0, 1}, a hard pick of r_reacher or r_gripper
+reacher_run: null         # with gripper_run, Klimek et al.'s baseline: folders of two flat runs whose workers act, frozen, for alpha = 1 / 0 (experiment=klimek)
+gripper_run: null
 worker_sees_alpha: true   # append the current alpha to the worker's observation
 flat_reward: task         # flat mode only: task (env reward) | blended (eq. 17 with flat_alpha / the schedule)
 flat_alpha: 0.5           # flat mode, blended, constant schedule: the fixed alpha

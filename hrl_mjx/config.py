@@ -12,6 +12,7 @@ from typing import Any, Mapping
 MODES = ("hierarchical", "flat")
 REWARDS = ("task", "blended")
 SCHEDULES = ("constant", "linear")
+MANAGER_ACTIONS = ("beta", "choice")
 
 
 class ConfigError(ValueError):
@@ -47,6 +48,11 @@ class TrainConfig:
   manager_hidden: tuple[int, ...] = (64, 64)
   init_log_std: float = -1.0  # worker's initial log std of its Gaussian (action units: [-1, 1])
   manager_reward: str = "task"  # task | blended: what the manager's semi-MDP reward sums
+  manager_action: str = "beta"  # beta: alpha in (0, 1) | choice: alpha in {0, 1}, a hard pick of a sub-task
+  # Klimek et al.'s baseline: run folders of two flat runs whose workers act, frozen, when alpha is 1
+  # (reacher_run) and 0 (gripper_run). The worker is then not trained; only the manager learns.
+  reacher_run: str | None = None
+  gripper_run: str | None = None
   worker_sees_alpha: bool = True  # append the current alpha to the worker's observation
   flat_reward: str = "task"  # flat mode: task (env reward) | blended (fixed or scheduled alpha)
   flat_alpha: float = 0.5  # flat mode, blended, constant schedule
@@ -88,6 +94,14 @@ class TrainConfig:
     need("mode", self.mode in MODES, f"one of {', '.join(MODES)}")
     need("manager_reward", self.manager_reward in REWARDS, f"one of {', '.join(REWARDS)}")
     need("flat_reward", self.flat_reward in REWARDS, f"one of {', '.join(REWARDS)}")
+    need("manager_action", self.manager_action in MANAGER_ACTIONS, f"one of {', '.join(MANAGER_ACTIONS)}")
+    for key in ("reacher_run", "gripper_run"):
+      need(key, (self.reacher_run is None) == (self.gripper_run is None),
+           "set together with " + ("gripper_run" if key == "reacher_run" else "reacher_run") + " or both null")
+      if self.frozen_skills:
+        need(key, isinstance(getattr(self, key), str) and getattr(self, key) != "", "a run folder or null")
+        need(key, self.hierarchical, "null in mode=flat (frozen skills need the manager)")
+        need(key, self.manager_action == "choice", "null unless manager_action=choice (each skill acts alone)")
     need("flat_alpha_schedule", self.flat_alpha_schedule in SCHEDULES, f"one of {', '.join(SCHEDULES)}")
     need("alpha_bias", 0.0 <= self.alpha_bias <= 1.0, "in [0, 1]")
     need("flat_alpha", 0.0 <= self.flat_alpha <= 1.0, "in [0, 1]")
@@ -130,8 +144,13 @@ class TrainConfig:
     return "blended" if self.hierarchical else self.flat_reward
 
   @property
+  def frozen_skills(self) -> bool:
+    return self.reacher_run is not None or self.gripper_run is not None
+
+  @property
   def sees_alpha(self) -> bool:
-    return self.worker_sees_alpha and self.worker_reward == "blended"
+    # The frozen pair needs alpha to know which skill acts.
+    return self.frozen_skills or (self.worker_sees_alpha and self.worker_reward == "blended")
 
 
 @dataclasses.dataclass(frozen=True)

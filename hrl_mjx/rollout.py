@@ -115,7 +115,9 @@ def make_rollout(env: Env, cfg: TrainConfig, worker: Level, manager: Level | Non
       r, alpha_window = carry
       state, active = r.env_state, ~r.ended
       alpha = step_alpha(alpha_window, r.t)
-      dist = worker.dist(worker_params, worker_input(cfg, normalize(cfg, normalizer, state.obs), alpha))
+      # Frozen skills normalise the observation with their own statistics.
+      obs = state.obs if cfg.frozen_skills else normalize(cfg, normalizer, state.obs)
+      dist = worker.dist(worker_params, worker_input(cfg, obs, alpha))
       action = worker.mode(dist) if deterministic else worker.sample(key, dist)
       log_prob = worker.log_prob(action, dist)
       nstate = tree_where(active, jax.vmap(env.step)(state, action), state)

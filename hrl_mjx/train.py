@@ -17,13 +17,23 @@ from typing import Any
 
 import hydra
 from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import InterpolationResolutionError
 
 CONFIG_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "configs")
 # Where a resumed run lives: the resumed folder, else run_dir (used by hydra.run.dir).
 OmegaConf.register_new_resolver("hrl_run_dir", lambda resume, run_dir: resume or run_dir, replace=True)
 
+
+def _required(key: str, what: str):
+  """${hrl_required:KEY,WHAT} in a preset: a value the command line must give (yaml's ??? would not
+  override the default of config.yaml)."""
+  raise UsageError(f"{key} is required: pass {key}=<{what}>")
+
+
+OmegaConf.register_new_resolver("hrl_required", _required, replace=True)
+
 TRAIN_KEYS = ("tau", "envs", "total_steps", "seed", "mode", "alpha_bias", "bias_after", "lr", "manager_lr",
-              "manager_reward", "worker_sees_alpha", "flat_reward", "flat_alpha", "flat_alpha_schedule",
+              "manager_reward", "manager_action", "reacher_run", "gripper_run", "worker_sees_alpha", "flat_reward", "flat_alpha", "flat_alpha_schedule",
               "log_every", "checkpoint_every")
 RUN_KEYS = ("run_dir", "resume", "overwrite")
 LAUNCH_KEYS = ("devices", "distributed")  # where to train; resume takes them from the current command
@@ -75,7 +85,15 @@ def build_configs(cfg: DictConfig):
   from hrl_mjx.config import ConfigError, TrainConfig
   from hrl_mjx.envs.grasp import GraspConfig
 
-  raw = OmegaConf.to_container(cfg, resolve=True)
+  try:
+    raw = OmegaConf.to_container(cfg, resolve=True)
+  except InterpolationResolutionError as e:  # ${hrl_required:...} names a value the command line must give
+    inner = e
+    while inner is not None and not isinstance(inner, UsageError):
+      inner = inner.__cause__ or inner.__context__
+    if inner is None:
+      raise
+    raise inner from None
   unknown = sorted(set(raw) - set(TRAIN_KEYS) - set(RUN_KEYS) - set(LAUNCH_KEYS) - {"env", "algo", "experiment"})
   if unknown:
     raise UsageError(f"unknown key {unknown[0]!r}: allowed top-level keys are "
@@ -95,6 +113,11 @@ def build_configs(cfg: DictConfig):
     train_cfg = TrainConfig.from_dict(values)
   except ConfigError as e:
     raise UsageError(str(e)) from None
+  if train_cfg.frozen_skills:
+    from hrl_mjx.skills import check_skill_run
+
+    for key in ("reacher_run", "gripper_run"):
+      check_skill_run(key, getattr(train_cfg, key), env_cfg.action_mode)
   build_launch(cfg)
   return train_cfg, env_cfg
 
@@ -386,7 +409,8 @@ def prevalidate(argv: list[str]) -> None:
   except UsageError as e:
     _fail(e, 2)
   except Exception as e:  # Hydra's and OmegaConf's own errors: an unknown group option, bad syntax
-    _fail(UsageError(str(e).strip().splitlines()[0]), 2)
+    text = str(e).strip() or str(e.__cause__ or "").strip() or type(e).__name__  # Hydra may wrap an empty one
+    _fail(UsageError(text.splitlines()[0]), 2)
 
 
 if __name__ == "__main__":

@@ -46,7 +46,8 @@ class Trainer:
   iteration: Callable[[TrainState], tuple[TrainState, dict]]
   rollout: Callable
   evaluate: Callable  # (state, key, num_envs episodes in parallel, physics=False) -> per-step WorkerBatch
-  train: Callable[[jax.Array], tuple[TrainState, dict]]
+  train: Callable[[jax.Array], tuple[TrainState, dict]]  # init, then cfg.num_iterations iterations
+  train_from: Callable[[TrainState], tuple[TrainState, dict]]  # the iterations from a given state
 
 
 def _optimizer(cfg: TrainConfig, lr: float):
@@ -134,8 +135,13 @@ def episode_metrics(wb: WorkerBatch) -> dict:
 def make_trainer(env: Env, cfg: TrainConfig, shard_minibatches: Callable | None = None) -> Trainer:
   """`shard_minibatches`: see _ppo_update; None (one device) leaves the program as it is."""
   obs_size = env.observation_size
-  worker = networks.make_worker(obs_size + int(cfg.sees_alpha), env.action_size, cfg.worker_hidden, cfg.init_log_std)
-  manager = networks.make_manager(obs_size, cfg.manager_hidden) if cfg.hierarchical else None
+  if cfg.frozen_skills:  # Klimek et al.: two pre-trained flat runs act in turn; only the manager learns
+    from hrl_mjx import skills
+
+    worker = skills.switch_worker(skills.load_skill(cfg.reacher_run), skills.load_skill(cfg.gripper_run))
+  else:
+    worker = networks.make_worker(obs_size + int(cfg.sees_alpha), env.action_size, cfg.worker_hidden, cfg.init_log_std)
+  manager = networks.make_manager(obs_size, cfg.manager_hidden, cfg.manager_action) if cfg.hierarchical else None
   worker_tx = _optimizer(cfg, cfg.lr)
   manager_tx = _optimizer(cfg, cfg.manager_lr)
   rollout = make_rollout(env, cfg, worker, manager)
@@ -145,7 +151,8 @@ def make_trainer(env: Env, cfg: TrainConfig, shard_minibatches: Callable | None 
     wp = worker.init(k_w)
     mp = manager.init(k_m) if manager else {}
     normalizer = running_statistics.init_state(jax.ShapeDtypeStruct((obs_size,), jnp.float32))
-    state = TrainState(wp, mp, worker_tx.init(wp), manager_tx.init(mp) if manager else optax.EmptyState(),
+    wo = optax.EmptyState() if cfg.frozen_skills else worker_tx.init(wp)
+    state = TrainState(wp, mp, wo, manager_tx.init(mp) if manager else optax.EmptyState(),
                        normalizer, init_runner(env, cfg, k_env), key, jnp.zeros((), jnp.int32))
     # No weak types: a restored checkpoint has none, and the iteration must compile to the same program
     # for a fresh and a resumed state (else every resume recompiles).
@@ -158,13 +165,15 @@ def make_trainer(env: Env, cfg: TrainConfig, shard_minibatches: Callable | None 
     if cfg.normalize_obs:
       normalizer = running_statistics.update(normalizer, wb.obs, weights=wb.mask)
     norm = lambda x: normalize(cfg, normalizer, x)  # noqa: E731
-    w_batch = _level_batch(
-        worker, ts.worker_params, worker_input(cfg, norm(wb.obs), wb.alpha),
-        worker_input(cfg, norm(wb.next_obs), wb.alpha), wb.action, wb.log_prob, wb.reward,
-        wb.termination, wb.done, wb.mask, cfg.gamma, cfg)
-    wp, wo, w_terms = _ppo_update(worker, worker_tx, cfg, cfg.ent_coef, ts.worker_params, ts.worker_opt, w_batch, k_w,
-                                   shard_minibatches)
-    metrics = episode_metrics(wb) | _stats_terms("worker", w_terms)
+    wp, wo = ts.worker_params, ts.worker_opt
+    metrics = episode_metrics(wb)
+    if not cfg.frozen_skills:
+      w_batch = _level_batch(
+          worker, wp, worker_input(cfg, norm(wb.obs), wb.alpha),
+          worker_input(cfg, norm(wb.next_obs), wb.alpha), wb.action, wb.log_prob, wb.reward,
+          wb.termination, wb.done, wb.mask, cfg.gamma, cfg)
+      wp, wo, w_terms = _ppo_update(worker, worker_tx, cfg, cfg.ent_coef, wp, wo, w_batch, k_w, shard_minibatches)
+      metrics |= _stats_terms("worker", w_terms)
     mp, mo = ts.manager_params, ts.manager_opt
     if manager is not None:
       m_batch = _level_batch(
@@ -193,8 +202,10 @@ def make_trainer(env: Env, cfg: TrainConfig, shard_minibatches: Callable | None 
                          deterministic=True, windows=cfg.episode_length // cfg.tau, record_physics=physics)
     return wb, mb
 
-  def train(key):
-    ts = init(key)
+  def train_from(ts: TrainState):
     return jax.lax.scan(lambda s, _: iteration(s), ts, None, length=cfg.num_iterations)
 
-  return Trainer(cfg, env, worker, manager, init, iteration, rollout, evaluate, train)
+  def train(key):
+    return train_from(init(key))
+
+  return Trainer(cfg, env, worker, manager, init, iteration, rollout, evaluate, train, train_from)

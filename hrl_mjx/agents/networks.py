@@ -2,7 +2,8 @@
 
 Worker: a Gaussian over raw actions with a state-independent log std (CleanRL's continuous PPO);
 the env clips actions to [-1, 1]. Manager: a Beta distribution over alpha in (0, 1), a proper
-bounded distribution with an exact log-probability. Each level has its own actor and critic.
+bounded distribution with an exact log-probability; or, for a hard choice between the two sub-tasks
+(Klimek et al.), a Bernoulli over alpha in {0, 1}. Each level has its own actor and critic.
 """
 
 from __future__ import annotations
@@ -56,6 +57,16 @@ class BetaActor(nn.Module):
     return conc[..., 0], conc[..., 1]
 
 
+class BernoulliActor(nn.Module):
+  """The logit of P(alpha = 1): a hard choice of the reacher (1) or the gripper (0)."""
+
+  hidden: Sequence[int]
+
+  @nn.compact
+  def __call__(self, obs):
+    return MLP(self.hidden, 1, head_scale=0.01)(obs)[..., 0]
+
+
 class Critic(nn.Module):
   hidden: Sequence[int]
 
@@ -97,6 +108,19 @@ def beta_mean(a, b):
   return a / (a + b)
 
 
+def bernoulli_sample(key, logit):
+  return jax.random.bernoulli(key, jax.nn.sigmoid(logit)).astype(jnp.float32)
+
+
+def bernoulli_log_prob(x, logit):
+  return x * jax.nn.log_sigmoid(logit) + (1.0 - x) * jax.nn.log_sigmoid(-logit)
+
+
+def bernoulli_entropy(logit):
+  p = jax.nn.sigmoid(logit)
+  return -(p * jax.nn.log_sigmoid(logit) + (1.0 - p) * jax.nn.log_sigmoid(-logit))
+
+
 # --- one factory per policy level ------------------------------------------------------------
 
 @dataclasses.dataclass(frozen=True)
@@ -135,7 +159,15 @@ def make_worker(obs_size: int, action_size: int, hidden: Sequence[int], init_log
       entropy=lambda d: gaussian_entropy(d[1]))
 
 
-def make_manager(obs_size: int, hidden: Sequence[int]) -> Level:
+def make_manager(obs_size: int, hidden: Sequence[int], action: str = "beta") -> Level:
+  """action: beta (alpha in (0, 1), the paper) | choice (alpha in {0, 1}, a hard pick)."""
+  if action == "choice":
+    return _level(
+        BernoulliActor(tuple(hidden)), Critic(tuple(hidden)), obs_size,
+        sample=bernoulli_sample,
+        mode=lambda logit: (logit > 0).astype(jnp.float32),
+        log_prob=bernoulli_log_prob,
+        entropy=bernoulli_entropy)
   return _level(
       BetaActor(tuple(hidden)), Critic(tuple(hidden)), obs_size,
       sample=lambda key, d: beta_sample(key, *d),

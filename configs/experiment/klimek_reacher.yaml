@@ -1,0 +1,10 @@
+# @package _global_
+# Klimek et al.'s baseline, step 1 of 3: the reacher skill, a flat PPO run on r_reacher (eq. 15) alone
+# from the paper's start states (arm at home, object away from the hand).
+#   python -m hrl_mjx.train experiment=klimek_reacher run_dir=runs/reacher
+mode: flat
+flat_reward: blended
+flat_alpha: 1.0           # eq. 17 with alpha = 1: r_reacher
+total_steps: 2000000
+env:
+  start: home

@@ -1,0 +1,81 @@
+"""Frozen skills for Klimek et al.'s baseline (paper section 3): a reacher and a gripper policy, each
+trained beforehand as a flat run on its own reward, act in turn as the manager picks them.
+
+    python -m hrl_mjx.train experiment=klimek reacher_run=R gripper_run=G
+
+`switch_worker` turns the two runs into one worker `Level` whose input is the raw observation and
+the manager's alpha (1: reacher, 0: gripper); it acts with the chosen skill's mean action and is not
+trained, so its log-probability, entropy and value are zero.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+from omegaconf import OmegaConf
+
+from hrl_mjx.agents.networks import Level
+from hrl_mjx.config import TrainConfig
+
+
+@dataclasses.dataclass(frozen=True)
+class Skill:
+  level: Level  # the flat run's worker
+  cfg: TrainConfig
+  params: Any  # {"params": worker params, "normalizer": observation statistics}
+
+
+def check_skill_run(key: str, run_dir: str, action_mode: str) -> None:
+  """UsageError (from hrl_mjx.train) unless `run_dir` holds a flat run of the same action space."""
+  from hrl_mjx.evaluate import check_run
+  from hrl_mjx.train import UsageError
+
+  try:
+    check_run(run_dir)
+  except UsageError:
+    raise UsageError(f"{key}={run_dir!r} is invalid: must be a run folder with config.yaml and checkpoints/latest") from None
+  saved = OmegaConf.load(os.path.join(run_dir, "config.yaml"))
+  if saved.mode != "flat" or saved.get("flat_alpha_schedule", "constant") != "constant":
+    raise UsageError(f"{key}={run_dir!r} is invalid: must be a flat run (mode=flat) with a constant flat_alpha, "
+                     f"not mode={saved.mode}")
+  saved_mode = saved.env.get("action_mode", "joint")
+  if saved_mode != action_mode:
+    raise UsageError(f"{key}={run_dir!r} is invalid: its env.action_mode is {saved_mode}, this run's is {action_mode}")
+
+
+def load_skill(run_dir: str) -> Skill:
+  """The worker, config and latest params + normaliser of a flat run, on the host's default device."""
+  from hrl_mjx.checkpoint import Checkpointer
+  from hrl_mjx.envs import GraspEnv
+  from hrl_mjx.train import build_configs
+  from hrl_mjx.trainer import make_trainer
+
+  train_cfg, env_cfg = build_configs(OmegaConf.load(os.path.join(run_dir, "config.yaml")))
+  trainer = make_trainer(GraspEnv(env_cfg), train_cfg)
+  ckpt = Checkpointer(run_dir)
+  state, _ = ckpt.restore(jax.eval_shape(trainer.init, jax.random.PRNGKey(0)))
+  ckpt.close()
+  return Skill(trainer.worker, train_cfg, {"params": state.worker_params, "normalizer": state.normalizer})
+
+
+def switch_worker(reacher: Skill, gripper: Skill) -> Level:
+  """A worker that acts as `reacher` where alpha (the last input) is 1 and as `gripper` where it is 0."""
+  from hrl_mjx.rollout import normalize, worker_input
+
+  def act(skill: Skill, p, obs):
+    alpha = jnp.full(obs.shape[:-1], skill.cfg.flat_alpha)
+    x = worker_input(skill.cfg, normalize(skill.cfg, p["normalizer"], obs), alpha)
+    return skill.level.mode(skill.level.dist(p["params"], x))
+
+  def dist(params, x):
+    obs, alpha = x[..., :-1], x[..., -1:]
+    return jnp.where(alpha > 0.5, act(reacher, params["reacher"], obs), act(gripper, params["gripper"], obs))
+
+  frozen = {"reacher": reacher.params, "gripper": gripper.params}
+  zeros = lambda a: jnp.zeros(a.shape[:-1])  # noqa: E731
+  return Level(init=lambda key: frozen, dist=dist, value=lambda p, x: zeros(x), sample=lambda key, a: a,
+               mode=lambda a: a, log_prob=lambda a, d: zeros(a), entropy=zeros)
