@@ -35,6 +35,15 @@ def _numpy_tree(tree):
   return jax.tree.map(host, tree, is_leaf=lambda x: isinstance(x, UInt64))
 
 
+def _placed_like(like, restored):
+  """orbax hands back arrays committed to a device; where `like` (a fresh init state under plain jit)
+  is uncommitted, so is the restored array. Else the first resumed iteration compiles another program
+  (the persistent cache misses), and its uncommitted outputs make the second compile once more."""
+  if isinstance(like, jax.Array) and isinstance(restored, jax.Array) and not getattr(like, "committed", True):
+    return jax.device_put(np.asarray(restored))
+  return restored
+
+
 def _spans_devices(tree) -> bool:
   return any(len(x.sharding.device_set) > 1 for x in jax.tree.leaves(tree) if isinstance(x, jax.Array))
 
@@ -95,7 +104,8 @@ class Checkpointer:
   def restore(self, like, which: str = "latest"):
     """Restore into the structure and placement of `like` (a TrainState of the same config)."""
     if not distributed.multi_process():
-      return self._restore(like, which)
+      restored, step = self._restore(like, which)
+      return jax.tree.map(_placed_like, like, restored), step
     host = jax.tree.map(lambda x: np.zeros(x.shape, x.dtype), like)
     restored, step, error = host, 0, None
     if self.primary:

@@ -15,7 +15,7 @@ SKIP_TAGS = {"skip-ci"}
 # What each notebook must have printed or shown: a wrong API call or an empty result breaks these.
 EXPECTED = {
     "01_quickstart.ipynb": ["iterations,", "| success_rate |", "frames ->", "<video"],
-    "02_tau_comparison.ipynb": ["plain alpha, tau=5, seed 0: trained", "| biased alpha, tau=10 | 1 |"],
+    "02_tau_comparison.ipynb": ["plain alpha, tau=10, seed 0: trained", "| biased alpha, tau=10 | 1 |"],
     "03_bring_your_own_scene.ipynb": ["env.w_lift: 2.0 -> 4.0", "env.object_x: (0.25, 0.42) -> (0.3, 0.45)",
                                       "refused: env.c3=0.5 is invalid", "| new task | 1 |"],
 }
