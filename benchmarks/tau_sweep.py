@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import json
 import os
 import subprocess
@@ -75,7 +76,9 @@ def run_cell(name: str, overrides: list[str], seeds: int, eval_episodes: int, ou
   start = time.perf_counter()
   states, metrics = jax.block_until_ready(train(states))
   train_s = time.perf_counter() - start
-  evaluate = jax.jit(jax.vmap(lambda s, k: trainer.evaluate(s, k, eval_episodes)[0]))
+  # Every cell is evaluated from the paper's home starts, also the gripper skill trained near the object.
+  home = trainer if env_cfg.near_start == 0 else make_trainer(GraspEnv(dataclasses.replace(env_cfg, near_start=0.0)), train_cfg)
+  evaluate = jax.jit(jax.vmap(lambda s, k: home.evaluate(s, k, eval_episodes)[0]))
   wb = jax.device_get(evaluate(states, jax.random.split(jax.random.PRNGKey(12345), seeds)))
   metrics = jax.device_get(metrics)
   per_iter = train_cfg.steps_per_iter
@@ -83,7 +86,10 @@ def run_cell(name: str, overrides: list[str], seeds: int, eval_episodes: int, ou
   for s in range(seeds):
     folder = os.path.join(out, name, str(s))
     os.makedirs(folder, exist_ok=True)
-    OmegaConf.save(OmegaConf.merge(cfg, {"seed": s, "run_dir": folder}), os.path.join(folder, "config.yaml"))
+    own = {"seed": s, "run_dir": folder}
+    if train_cfg.frozen_skills:  # seed s trained with the skills of seed s
+      own |= {f"{k}_run": os.path.abspath(os.path.join(out, f"klimek_{k}", str(s))) for k in ("reacher", "gripper")}
+    OmegaConf.save(OmegaConf.merge(cfg, own), os.path.join(folder, "config.yaml"))
     cols = {k: np.asarray(v[s]) for k, v in metrics.items()}
     iters = len(cols["episodes"])
     with open(os.path.join(folder, "metrics.csv"), "w", newline="") as f:
@@ -136,8 +142,8 @@ def main(argv=None):
   extra = (QUICK if args.quick else []) + args.overrides + [f"total_steps={args.steps}"]
   cells = [(f"{e}_tau{t}", o + [f"tau={t}"]) for t in args.taus for e, o in EXPERIMENTS.items()]
   if not args.no_baselines:
-    cells += [(b, o + [f"tau={args.baseline_tau}"]) for b, o in (BASELINES | SKILLS).items()]
-    cells += list(KLIMEK.items())  # after its skills; tau = 8 from its config
+    cells += [(b, o + [f"tau={args.baseline_tau}"]) for b, o in BASELINES.items()]
+    cells += list((SKILLS | KLIMEK).items())  # the skills first; tau = 8 and 496-step episodes from their configs
   if args.only:
     unknown = sorted(set(args.only) - {name for name, _ in cells})
     if unknown:

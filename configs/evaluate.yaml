@@ -7,11 +7,12 @@ run_dir: ???              # a training run folder (holds config.yaml and checkpo
 episodes: 16              # deterministic episodes, all run in parallel, fresh random object positions
 seed: 12345               # PRNG seed of the evaluation resets (kept apart from training seeds)
 checkpoint: latest        # latest | best
+near_start: 0.0           # share of episodes starting near the object: 0 the paper's home starts (whatever the run trained on) | null as in training
 
 hydra:
   run:
-    dir: ${run_dir}/eval
-  output_subdir: null    # no .hydra/ folder in RUN_DIR/eval
+    dir: .               # Hydra creates this folder before main(): the current one, so that bad input writes nothing
+  output_subdir: null    # no .hydra/ folder
   job_logging:
     root:
       level: WARNING     # hide jax's and orbax's INFO lines

@@ -35,6 +35,14 @@ def _numpy_tree(tree):
   return jax.tree.map(host, tree, is_leaf=lambda x: isinstance(x, UInt64))
 
 
+def _refill(like, restored):
+  """A zero-size leaf dropped at save time comes back from the template: as a real (empty) array
+  where the template is abstract (jax.eval_shape)."""
+  if restored is not None:
+    return restored
+  return np.zeros(like.shape, like.dtype) if isinstance(like, jax.ShapeDtypeStruct) else like
+
+
 def _placed_like(like, restored):
   """orbax hands back arrays committed to a device; where `like` (a fresh init state under plain jit)
   is uncommitted, so is the restored array. Else the first resumed iteration compiles another program
@@ -126,8 +134,7 @@ class Checkpointer:
     abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, _drop_empty(like))
     try:
       restored = mgr.restore(step, args=ocp.args.StandardRestore(abstract))
-      return jax.tree.map(lambda empty, r: empty if r is None else r, like, restored,
-                          is_leaf=lambda x: x is None), step
+      return jax.tree.map(_refill, like, restored, is_leaf=lambda x: x is None), step
     except Exception as e:  # orbax raises several types for truncated or foreign files
       first = str(e).strip().splitlines()[0][:200] if str(e).strip() else ""
       raise CheckpointError(f"checkpoint {mgr.directory}/{step} cannot be loaded ({type(e).__name__}: {first})") from e

@@ -102,6 +102,7 @@ class TrainConfig:
         need(key, isinstance(getattr(self, key), str) and getattr(self, key) != "", "a run folder or null")
         need(key, self.hierarchical, "null in mode=flat (frozen skills need the manager)")
         need(key, self.manager_action == "choice", "null unless manager_action=choice (each skill acts alone)")
+        need(key, self.alpha_bias == 0.0, "null unless alpha_bias=0 (a bias would override the manager's choice)")
     need("flat_alpha_schedule", self.flat_alpha_schedule in SCHEDULES, f"one of {', '.join(SCHEDULES)}")
     need("alpha_bias", 0.0 <= self.alpha_bias <= 1.0, "in [0, 1]")
     need("flat_alpha", 0.0 <= self.flat_alpha <= 1.0, "in [0, 1]")

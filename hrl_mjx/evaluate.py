@@ -6,6 +6,7 @@ Prints reach, grasp and lift success rates and writes RUN_DIR/eval/alpha_trace.c
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import sys
@@ -25,10 +26,18 @@ def check_run(run_dir: str, checkpoint: str = "latest") -> None:
     raise UsageError(f"run_dir={run_dir!r} is invalid: must be a run folder with config.yaml and checkpoints/{checkpoint}")
 
 
-def load_run(run_dir: str, checkpoint: str = "latest"):
-  """(trainer, state, step): the run's trainer, rebuilt from its config.yaml, and its checkpoint."""
+def load_run(run_dir: str, checkpoint: str = "latest", near_start: float | None = 0.0):
+  """(trainer, state, step): the run's trainer, rebuilt from its config.yaml, and its checkpoint.
+
+  near_start: the env's share of episodes starting near the object, in the trainer's episodes
+  (evaluate, render); 0 (default): the paper's home starts, whatever the run trained on; None: as trained.
+  """
   check_run(run_dir, checkpoint)
   train_cfg, env_cfg = build_configs(OmegaConf.load(os.path.join(run_dir, "config.yaml")))
+  if near_start is not None:
+    if isinstance(near_start, bool) or not isinstance(near_start, (int, float)) or not 0.0 <= near_start <= 1.0:
+      raise UsageError(f"near_start={near_start!r} is invalid: must be in [0, 1] or null (as in training)")
+    env_cfg = dataclasses.replace(env_cfg, near_start=float(near_start))
 
   import jax
 
@@ -39,7 +48,7 @@ def load_run(run_dir: str, checkpoint: str = "latest"):
   enable_compilation_cache()
   trainer = make_trainer(GraspEnv(env_cfg), train_cfg)
   ckpt = Checkpointer(run_dir)
-  state, step = ckpt.restore(jax.jit(trainer.init)(jax.random.PRNGKey(train_cfg.seed)), which=checkpoint)
+  state, step = ckpt.restore(jax.eval_shape(trainer.init, jax.random.PRNGKey(train_cfg.seed)), which=checkpoint)
   ckpt.close()
   return trainer, state, step
 
@@ -76,8 +85,10 @@ def write_eval(run_dir: str, summary: dict, alpha) -> None:
     json.dump(summary, f, indent=1)
 
 
-def evaluate(run_dir: str, episodes: int = 16, seed: int = 12345, checkpoint: str = "latest") -> dict:
-  """Run `episodes` deterministic episodes of the run's policy; returns (and writes) the summary."""
+def evaluate(run_dir: str, episodes: int = 16, seed: int = 12345, checkpoint: str = "latest",
+             near_start: float | None = 0.0) -> dict:
+  """Run `episodes` deterministic episodes of the run's policy; returns (and writes) the summary.
+  near_start: see load_run (default: every episode from the paper's home start)."""
   if not isinstance(episodes, int) or episodes <= 0:
     raise UsageError(f"episodes={episodes!r} is invalid: must be an integer > 0")
   check_run(run_dir, checkpoint)
@@ -85,9 +96,10 @@ def evaluate(run_dir: str, episodes: int = 16, seed: int = 12345, checkpoint: st
   import jax
   import numpy as np
 
-  trainer, state, step = load_run(run_dir, checkpoint)
+  trainer, state, step = load_run(run_dir, checkpoint, near_start)
   wb, _ = jax.jit(trainer.evaluate, static_argnums=2)(state, jax.random.PRNGKey(seed), episodes)
-  summary = {"run_dir": os.path.abspath(run_dir), "checkpoint": checkpoint, "step": int(step)}
+  summary = {"run_dir": os.path.abspath(run_dir), "checkpoint": checkpoint, "step": int(step),
+             "near_start": trainer.env.config.near_start}
   summary |= summarize(jax.device_get(wb))
   write_eval(run_dir, summary, np.asarray(wb.alpha))
   return summary
@@ -96,7 +108,7 @@ def evaluate(run_dir: str, episodes: int = 16, seed: int = 12345, checkpoint: st
 @hydra.main(config_path=CONFIG_DIR, config_name="evaluate", version_base=None)
 def main(cfg: DictConfig) -> None:
   try:
-    s = evaluate(cfg.run_dir, cfg.episodes, cfg.seed, cfg.checkpoint)
+    s = evaluate(cfg.run_dir, cfg.episodes, cfg.seed, cfg.checkpoint, cfg.near_start)
   except UsageError as e:
     print(f"error: {e}", file=sys.stderr)
     sys.exit(2)

@@ -29,22 +29,32 @@ class Skill:
   params: Any  # {"params": worker params, "normalizer": observation statistics}
 
 
-def check_skill_run(key: str, run_dir: str, action_mode: str) -> None:
-  """UsageError (from hrl_mjx.train) unless `run_dir` holds a flat run of the same action space."""
+SAME_ENV = ("action_mode", "episode_length", "ctrl_dt", "sim_dt", "hand_step")  # what the skills observe and do
+SKILL_ALPHA = {"reacher_run": 1.0, "gripper_run": 0.0}  # eq. 17: alpha = 1 is r_reacher alone
+
+
+def check_skill_run(key: str, run_dir: str, env_cfg) -> None:
+  """UsageError (from hrl_mjx.train) unless `run_dir` holds a flat run trained on its own sub-task
+  reward (reacher_run: alpha = 1, gripper_run: alpha = 0) in an env that acts and observes as `env_cfg`."""
   from hrl_mjx.evaluate import check_run
-  from hrl_mjx.train import UsageError
+  from hrl_mjx.train import UsageError, build_configs
+
+  def refuse(why):
+    raise UsageError(f"{key}={run_dir!r} is invalid: {why}")
 
   try:
     check_run(run_dir)
-  except UsageError:
-    raise UsageError(f"{key}={run_dir!r} is invalid: must be a run folder with config.yaml and checkpoints/latest") from None
-  saved = OmegaConf.load(os.path.join(run_dir, "config.yaml"))
-  if saved.mode != "flat" or saved.get("flat_alpha_schedule", "constant") != "constant":
-    raise UsageError(f"{key}={run_dir!r} is invalid: must be a flat run (mode=flat) with a constant flat_alpha, "
-                     f"not mode={saved.mode}")
-  saved_mode = saved.env.get("action_mode", "joint")
-  if saved_mode != action_mode:
-    raise UsageError(f"{key}={run_dir!r} is invalid: its env.action_mode is {saved_mode}, this run's is {action_mode}")
+    saved, saved_env = build_configs(OmegaConf.load(os.path.join(run_dir, "config.yaml")))
+  except UsageError as e:
+    refuse(f"must be a run folder with config.yaml and checkpoints/latest ({e})")
+  alpha = SKILL_ALPHA[key]
+  if saved.mode != "flat" or saved.flat_reward != "blended" or saved.flat_alpha_schedule != "constant" \
+      or saved.flat_alpha != alpha or saved.frozen_skills:
+    refuse(f"must be a flat run on its own reward (experiment=klimek_{key.split('_')[0]}: mode=flat "
+           f"flat_reward=blended flat_alpha={alpha})")
+  for k in SAME_ENV:
+    if getattr(saved_env, k) != getattr(env_cfg, k):
+      refuse(f"its env.{k} is {getattr(saved_env, k)}, this run's is {getattr(env_cfg, k)} (they must match)")
 
 
 def load_skill(run_dir: str) -> Skill:

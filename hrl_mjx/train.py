@@ -117,7 +117,7 @@ def build_configs(cfg: DictConfig):
     from hrl_mjx.skills import check_skill_run
 
     for key in ("reacher_run", "gripper_run"):
-      check_skill_run(key, getattr(train_cfg, key), env_cfg.action_mode)
+      check_skill_run(key, getattr(train_cfg, key), env_cfg)
   build_launch(cfg)
   return train_cfg, env_cfg
 
@@ -226,6 +226,9 @@ def run(cfg: DictConfig | dict, run_dir: str | None = None, progress: bool = Tru
   if resuming:
     state, _ = ckpt.restore(state)  # before anything is written: a damaged checkpoint changes nothing
   if primary:
+    for key in ("reacher_run", "gripper_run"):  # absolute: resume and evaluate may run elsewhere
+      if cfg.get(key):
+        cfg[key] = os.path.abspath(cfg[key])
     OmegaConf.save(cfg, os.path.join(run_dir, "config.yaml"), resolve=True)
   iteration = dp.iteration
   start = int(state.iteration)

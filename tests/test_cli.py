@@ -42,6 +42,7 @@ def test_evaluate_writes_alpha_trace_and_summary(trained):
   np.testing.assert_array_equal(alpha[:, :10], alpha[:, :1].repeat(10, 1))  # tau = 10 windows
   summary = json.load(open(os.path.join(trained, "eval", "summary.json")))
   assert summary["episodes"] == 3 and 0 <= summary["success_rate"] <= 1 and summary["step"] == ITERS
+  assert summary["near_start"] == 0.0  # the paper's home starts
 
 
 def test_resume_continues_from_latest(trained):
@@ -79,6 +80,13 @@ def test_bad_input_one_line_exit_2_nothing_written(tmp_path, arg, key):
   lines = [line for line in proc.stderr.splitlines() if line.strip()]
   assert len(lines) == 1 and key in lines[0] and "Traceback" not in proc.stderr
   assert not (tmp_path / "r").exists()
+
+
+def test_evaluate_of_a_missing_run_writes_nothing(tmp_path):
+  proc = cli("hrl_mjx.evaluate", f"run_dir={tmp_path / 'none'}", check=False)
+  lines = [line for line in proc.stderr.splitlines() if line.strip()]
+  assert proc.returncode == 2 and len(lines) == 1 and "run_dir=" in lines[0], proc.stderr[-2000:]
+  assert not (tmp_path / "none").exists()
 
 
 def test_existing_run_is_not_overwritten(trained):

@@ -5,7 +5,7 @@ import os
 
 import pytest
 
-from hrl_mjx.train import CONFIG_DIR, build_configs, compose
+from hrl_mjx.train import CONFIG_DIR, UsageError, build_configs, compose
 
 
 def group_options(group):
@@ -21,6 +21,10 @@ def test_default_config_is_the_documented_one():
 @pytest.mark.parametrize("group", ["env", "algo", "experiment"])
 def test_every_group_option_composes(group):
   for option in group_options(group):
+    if (group, option) == ("experiment", "klimek"):  # needs the two skill runs (tests/test_skills.py)
+      with pytest.raises(UsageError, match="reacher_run is required"):
+        build_configs(compose([f"{group}={option}"]))
+      continue
     train_cfg, env_cfg = build_configs(compose([f"{group}={option}"]))
     assert train_cfg.episode_length == env_cfg.episode_length
 
@@ -45,7 +49,7 @@ def test_experiment_presets_override_the_defaults(option):
   from omegaconf import OmegaConf
 
   preset = OmegaConf.load(os.path.join(CONFIG_DIR, "experiment", f"{option}.yaml"))
-  cfg = compose([f"experiment={option}"])
+  cfg = OmegaConf.to_container(compose([f"experiment={option}"]))  # unresolved: ${hrl_required:...} stays
   for key, value in OmegaConf.to_container(preset).items():
     if isinstance(value, dict):
       for sub, v in value.items():

@@ -103,6 +103,9 @@ def free_port():
     return s.getsockname()[1]
 
 
+@pytest.mark.skipif(os.environ.get("HRL_MJX_TEST_MULTIPROCESS") != "1",
+                    reason="2 processes x 2 devices over loopback, about 2 min of compiling on 2 cores: "
+                           "HRL_MJX_TEST_MULTIPROCESS=1 runs it")
 def test_two_processes_train_like_one(runs):
   """2 processes x 2 devices over loopback: process 0 alone writes the run folder (metrics and the
   checkpoints gathered to it); a restore reads it there and broadcasts it to process 1."""

@@ -56,7 +56,8 @@ def test_same_seed_same_metrics(full_run, trained):
   assert rows_without_timing(trained)[:4] == rows_without_timing(full_run)
 
 
-def test_sigterm_finishes_iteration_checkpoints_and_exits(tmp_path):
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
+def test_signal_finishes_iteration_checkpoints_and_exits(tmp_path, sig):
   run_dir = tmp_path / "sig"
   proc = subprocess.Popen([sys.executable, "-m", "hrl_mjx.train", *TINY, f"total_steps={1000 * STEPS_PER_ITER}",
                            f"run_dir={run_dir}"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -64,13 +65,13 @@ def test_sigterm_finishes_iteration_checkpoints_and_exits(tmp_path):
   deadline = time.time() + 300
   while time.time() < deadline and (not csv_path.exists() or len(read_csv(csv_path)) < 2):
     time.sleep(0.5)
-  proc.send_signal(signal.SIGTERM)
+  proc.send_signal(sig)
   _, err = proc.communicate(timeout=120)
   assert proc.returncode == 0, err[-2000:]
   done = len(read_csv(csv_path))
   assert 2 <= done < 1000
   assert os.listdir(run_dir / "checkpoints" / "latest") == [str(done)]
-  assert f"resume={run_dir}" in err
+  assert f"resume={run_dir}" in err and f"stopped by signal {int(sig)}" in err
 
 
 def test_damaged_checkpoint_is_a_clear_error(full_run, tmp_path):

@@ -42,6 +42,8 @@ def test_frozen_skills_need_both_runs_and_a_choice_manager():
     TrainConfig(mode="flat", reacher_run="a", gripper_run="b", manager_action="choice").validate()
   with pytest.raises(ConfigError, match="manager_action"):
     TrainConfig(manager_action="hard").validate()
+  with pytest.raises(ConfigError, match="alpha_bias=0"):
+    TrainConfig(reacher_run="a", gripper_run="b", manager_action="choice", alpha_bias=0.5).validate()
 
 
 def _skill_run(folder, alpha, seed):
@@ -104,6 +106,11 @@ def test_skill_runs_are_checked_before_compiling(klimek, trained):
   root = klimek[3]
   with pytest.raises(UsageError, match="reacher_run=.*must be a flat run"):
     build_configs(compose(["experiment=klimek", *TINY, f"reacher_run={trained}", f"gripper_run={root / 'gripper'}"]))
+  with pytest.raises(UsageError, match="reacher_run=.*flat_alpha=1.0"):  # the two swapped
+    build_configs(compose(["experiment=klimek", *TINY, f"reacher_run={root / 'gripper'}", f"gripper_run={root / 'reacher'}"]))
+  with pytest.raises(UsageError, match="reacher_run=.*env.episode_length is 50"):
+    build_configs(compose(["experiment=klimek", *TINY, "env.episode_length=40", f"reacher_run={root / 'reacher'}",
+                           f"gripper_run={root / 'gripper'}"]))
   with pytest.raises(UsageError, match="gripper_run=.*must be a run folder"):
     build_configs(compose(["experiment=klimek", *TINY, f"reacher_run={root / 'reacher'}", f"gripper_run={root / 'nope'}"]))
   proc = cli("hrl_mjx.train", "experiment=klimek", f"run_dir={root / 'k'}", check=False)

@@ -8,6 +8,9 @@ object_yaw_noise: 0.0     # random yaw (radians) on top of the box facing the ar
 min_start_dist: 0.12      # minimum d(H, C) at reset (paper 5.1)
 home_hand: [0.22, 0.0, 0.14]  # hand position of the home pose
 home_noise: 0.05          # uniform noise (radians) on each arm joint at reset
+near_start: 0.0           # share of training episodes that start with the open claw above the object (0: the paper's home starts; 1: Klimek's gripper skill)
+near_height: 0.06         # ... the hand this far above the object's centre (metres)
+near_noise: 0.02          # ... each coordinate moved by up to this much (metres)
 c1: -1.0                  # eq. 16 weight of d(H, C); must be < 0
 c2: 1.0                   # eq. 16 bonus for d(H, C) < reach_eps; must be > 0
 c3: -2.0                  # eq. 16 weight of d(FT1, FT2); must be < 0

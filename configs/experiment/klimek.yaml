@@ -13,4 +13,4 @@ gripper_run: ${hrl_required:gripper_run,'the run folder of experiment=klimek_gri
 total_steps: 2000000
 env:
   episode_length: 496
-  start: home
+  near_start: 0.0

@@ -26,7 +26,6 @@ NUM_ARM_JOINTS = 4
 FINGER_OPEN = 0.04
 ACTION_MODES = ("joint", "cartesian")
 REACH_SHAPES = ("linear", "tanh")
-STARTS = ("home", "near_object")
 # Box the cartesian hand target is kept in (metres, arm base frame): above the table, within reach.
 WORKSPACE_LO = (0.08, -0.35, 0.005)
 WORKSPACE_HI = (0.50, 0.35, 0.30)
@@ -45,11 +44,12 @@ class GraspConfig:
   min_start_dist: float = 0.12  # minimum d(H, C) at reset (paper 5.1: "sufficient distance")
   home_hand: tuple[float, float, float] = (0.22, 0.0, 0.14)  # hand position of the home pose
   home_noise: float = 0.05  # uniform noise (radians) on each arm joint of the home pose
-  # home: the arm starts in the home pose, the object at least min_start_dist away (the paper) |
-  # near_object: the claw starts open above the object (a gripper sub-policy's start states, as in
-  # Klimek et al.'s pre-training): the hand near_height above the object's centre, each coordinate
-  # moved by up to near_noise metres.
-  start: str = "home"
+  # The share of episodes that start with the open claw above the object instead of at home: the hand
+  # near_height above the object's centre, each coordinate moved by up to near_noise metres. 0: the
+  # paper's starts (home pose, object at least min_start_dist away); 1: every episode (the gripper
+  # skill's pre-training in Klimek et al.); in between: a start-state curriculum. Evaluation (hrl_mjx.
+  # evaluate, render) starts every episode at home unless told otherwise.
+  near_start: float = 0.0
   near_height: float = 0.06
   near_noise: float = 0.02
   # Eq. 16: r_gripper = c1 d(H,C) + c2 1[d(H,C) < eps] + c3 d(FT1,FT2); the paper fixes only the
@@ -91,7 +91,7 @@ class GraspConfig:
         ("min_start_dist", self.min_start_dist >= 0, ">= 0"),
         ("grip_grasp", self.grip_grasp >= 0, ">= 0"),
         ("grip_lift", self.grip_lift >= 0, ">= 0"),
-        ("start", self.start in STARTS, f"one of {', '.join(STARTS)}"),
+        ("near_start", 0.0 <= self.near_start <= 1.0, "in [0, 1] (the share of episodes starting near the object)"),
         ("near_height", self.near_height >= 0, ">= 0 (metres above the object's centre)"),
         ("near_noise", self.near_noise >= 0, ">= 0 (metres)"),
         ("action_mode", self.action_mode in ACTION_MODES, f"one of {', '.join(ACTION_MODES)}"),
@@ -212,21 +212,31 @@ class GraspEnv(Env):
   def reset(self, rng: jax.Array) -> State:
     cfg = self.config
     rng, k_arm, k_obj, k_yaw = jax.random.split(rng, 4)
+    k_near = jax.random.fold_in(k_yaw, 1)  # apart, so that home starts draw what they always drew
     data = mjx.make_data(self.mjx_model)
-    if cfg.start == "near_object":
-      obj_xy = jax.random.uniform(k_obj, (2,), minval=jnp.array([cfg.object_x[0], cfg.object_y[0]]),
-                                  maxval=jnp.array([cfg.object_x[1], cfg.object_y[1]]))
-      above = jnp.concatenate([obj_xy, jnp.array([self._obj_rest_z + cfg.near_height])])
-      arm = arm_ik(above + jax.random.uniform(k_arm, (3,), minval=-cfg.near_noise, maxval=cfg.near_noise))
-    else:
+    fingers = self._home[NUM_ARM_JOINTS:]
+    if cfg.near_start < 1.0:  # home: the object is placed far enough from where the hand is
       arm = self._home[:NUM_ARM_JOINTS] + jax.random.uniform(
           k_arm, (NUM_ARM_JOINTS,), minval=-cfg.home_noise, maxval=cfg.home_noise)
-    robot_q = jnp.concatenate([arm, self._home[NUM_ARM_JOINTS:]])
+      robot_q = jnp.concatenate([arm, fingers])
+      home = mjx.forward(self.mjx_model, data.replace(qpos=data.qpos.at[: self._nq_robot].set(robot_q), ctrl=robot_q))
+      obj_xy = self._sample_object_xy(k_obj, home.site_xpos[self._hand])
+    if cfg.near_start > 0.0:  # the open claw above the object
+      near_xy = jax.random.uniform(k_obj, (2,), minval=jnp.array([cfg.object_x[0], cfg.object_y[0]]),
+                                   maxval=jnp.array([cfg.object_x[1], cfg.object_y[1]]))
+      above = jnp.concatenate([near_xy, jnp.array([self._obj_rest_z + cfg.near_height])])
+      near_q = jnp.concatenate(
+          [arm_ik(above + jax.random.uniform(k_arm, (3,), minval=-cfg.near_noise, maxval=cfg.near_noise)), fingers])
+      if cfg.near_start == 1.0:
+        robot_q, obj_xy = near_q, near_xy
+      else:
+        near = jax.random.bernoulli(k_near, cfg.near_start)
+        robot_q, obj_xy = jnp.where(near, near_q, robot_q), jnp.where(near, near_xy, obj_xy)
     qpos = data.qpos.at[: self._nq_robot].set(robot_q)
-    data = data.replace(qpos=qpos, ctrl=robot_q)
-    if cfg.start == "home":  # the object is placed far enough from where the hand is
-      data = mjx.forward(self.mjx_model, data)
-      obj_xy = self._sample_object_xy(k_obj, data.site_xpos[self._hand])
+    if cfg.near_start == 0.0:
+      data = home  # as the paper's env always did: the second forward starts from the first
+    else:
+      data = data.replace(ctrl=robot_q)
     yaw = jnp.arctan2(obj_xy[1], obj_xy[0]) + cfg.object_yaw_noise * jax.random.uniform(k_yaw, minval=-1, maxval=1)
     obj_q = jnp.concatenate([obj_xy, jnp.array([self._obj_rest_z]), _yaw_quat(yaw)])
     qpos = qpos.at[self._obj_qadr : self._obj_qadr + 7].set(obj_q)
