@@ -47,13 +47,17 @@ def test_frozen_skills_need_both_runs_and_a_choice_manager():
 
 
 def _skill_run(folder, alpha, seed):
-  """A flat run folder (config + initial-state checkpoint) acting as a skill: fast, no training."""
+  """A flat run folder (config + checkpoint) acting as a skill: fresh worker params, and zeros for the
+  env state that a skill never uses (so nothing is compiled)."""
   cfg = compose([*TINY, "mode=flat", "flat_reward=blended", f"flat_alpha={alpha}", f"seed={seed}", f"run_dir={folder}"])
   train_cfg, env_cfg = build_configs(cfg)
   trainer = make_trainer(GraspEnv(env_cfg), train_cfg)
-  state = jax.jit(trainer.init)(jax.random.PRNGKey(seed))
+  key = jax.random.PRNGKey(seed)
+  state = jax.tree.map(lambda x: np.zeros(x.shape, x.dtype), jax.eval_shape(trainer.init, key))
+  state = state.replace(worker_params=trainer.worker.init(key))
   # Distinct observation statistics, so that each skill's own normaliser matters.
-  state = state.replace(normalizer=state.normalizer.replace(mean=state.normalizer.mean + seed))
+  state = state.replace(normalizer=state.normalizer.replace(mean=state.normalizer.mean + seed,
+                                                            std=state.normalizer.std + 1.0))
   os.makedirs(folder)
   OmegaConf.save(cfg, os.path.join(folder, "config.yaml"), resolve=True)
   ckpt = Checkpointer(folder)
