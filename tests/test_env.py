@@ -168,25 +168,24 @@ def test_cartesian_actions_move_the_hand_and_grasp():
 
 
 def test_near_start_puts_the_open_claw_above_the_object():
-  """near_start=1 (the gripper skill's pre-training starts): the hand near_height above the object's
-  centre up to near_noise per coordinate, the claw open, the object at rest in its region."""
-  cfg = GraspConfig(near_start=1.0, near_height=0.06, near_noise=0.02)
+  """near_start=0.4, a start-state curriculum: 40 % of the episodes start with the hand near_height above
+  the object's centre up to near_noise per coordinate (the gripper skill's pre-training starts, at
+  near_start=1), the rest at home as in the paper; the claw open and the object at rest in its region."""
+  cfg = GraspConfig(near_start=0.4, near_height=0.06, near_noise=0.02)
   env = GraspEnv(cfg)
-  state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(3), 64))
+  state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(3), 256))
   xpos = np.asarray(state.pipeline_state.site_xpos)
   hand, obj = xpos[:, env.mj_model.site("hand").id], xpos[:, env.mj_model.site("object").id]
-  offset = hand - obj
+  d = np.linalg.norm(hand - obj, axis=-1)
+  near = d < cfg.near_height + 2 * cfg.near_noise
+  assert 0.3 < near.mean() < 0.5 and np.all(d[~near] >= cfg.min_start_dist - 1e-6)
+  offset = (hand - obj)[near]
   assert np.all(np.abs(offset[:, :2]) <= cfg.near_noise + 2e-3)
   assert np.all(np.abs(offset[:, 2] - cfg.near_height) <= cfg.near_noise + 2e-3)
   assert offset[:, :2].std(0).min() > 0.005, "the start must vary around the object"
   assert np.all((obj[:, 0] >= cfg.object_x[0]) & (obj[:, 0] <= cfg.object_x[1]))
   assert np.all(np.abs(obj[:, 2] - env._obj_rest_z) < 1e-6)
   np.testing.assert_allclose(state.metrics["finger_dist"], env._open_width, atol=1e-4)
-  # near_start=0.4: a start-state curriculum, the other episodes start at home as in the paper.
-  mixed = GraspEnv(dataclasses.replace(cfg, near_start=0.4))
-  d = np.asarray(jax.jit(jax.vmap(mixed.reset))(jax.random.split(jax.random.PRNGKey(4), 256)).metrics["hand_object_dist"])
-  near = d < cfg.near_height + 2 * cfg.near_noise
-  assert 0.3 < near.mean() < 0.5 and np.all(d[~near] >= cfg.min_start_dist - 1e-6)
 
 
 @pytest.mark.parametrize("key, value", [("c1", 0.5), ("c2", -1.0), ("c3", 0.0), ("episode_length", 0),
