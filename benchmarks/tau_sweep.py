@@ -40,6 +40,11 @@ BASELINES = {
 # that picks one every tau = 8 steps. Seed s of the manager uses the skills of seed s.
 SKILLS = {"klimek_reacher": ["experiment=klimek_reacher"], "klimek_gripper": ["experiment=klimek_gripper"]}
 KLIMEK = {"klimek": ["experiment=klimek"]}
+def skill_dir(out: str, skill: str, seed: int) -> str:
+  """Where the sweep keeps seed `seed` of the Klimek skill `skill` (reacher | gripper)."""
+  return os.path.abspath(os.path.join(out, f"klimek_{skill}", str(seed)))
+
+
 QUICK = ["envs=16", "env.episode_length=40", "algo.windows_per_iter=2", "algo.worker_hidden=[32,32]",
          "algo.manager_hidden=[16]", "algo.num_minibatches=2"]
 FIELDS = ("episode_return", "success_rate", "reached_rate", "grasped_rate", "lifted_rate", "alpha_start", "alpha_end")
@@ -60,14 +65,14 @@ def run_cell(name: str, overrides: list[str], seeds: int, eval_episodes: int, ou
 
   enable_compilation_cache()
   if name in KLIMEK:  # seed 0's skills give the structure; every seed gets its own below
-    overrides = overrides + [f"{k}_run={os.path.join(out, 'klimek_' + k, '0')}" for k in ("reacher", "gripper")]
+    overrides = overrides + [f"{k}_run={skill_dir(out, k, 0)}" for k in ("reacher", "gripper")]
   cfg = compose(overrides)
   train_cfg, env_cfg = build_configs(cfg)
   trainer = make_trainer(GraspEnv(env_cfg), train_cfg)
   keys = jax.numpy.stack([jax.random.PRNGKey(s) for s in range(seeds)])  # seed s = the CLI's seed=s
   states = jax.jit(jax.vmap(trainer.init))(keys)
   if train_cfg.frozen_skills:
-    skills = [{k: load_skill(os.path.join(out, f"klimek_{k}", str(s))).params for k in ("reacher", "gripper")}
+    skills = [{k: load_skill(skill_dir(out, k, s)).params for k in ("reacher", "gripper")}
               for s in range(seeds)]
     states = states.replace(worker_params=jax.tree.map(lambda *x: jax.numpy.stack(x), *skills))
   start = time.perf_counter()
@@ -88,7 +93,7 @@ def run_cell(name: str, overrides: list[str], seeds: int, eval_episodes: int, ou
     os.makedirs(folder, exist_ok=True)
     own = {"seed": s, "run_dir": folder}
     if train_cfg.frozen_skills:  # seed s trained with the skills of seed s
-      own |= {f"{k}_run": os.path.abspath(os.path.join(out, f"klimek_{k}", str(s))) for k in ("reacher", "gripper")}
+      own |= {f"{k}_run": skill_dir(out, k, s) for k in ("reacher", "gripper")}
     OmegaConf.save(OmegaConf.merge(cfg, own), os.path.join(folder, "config.yaml"))
     cols = {k: np.asarray(v[s]) for k, v in metrics.items()}
     iters = len(cols["episodes"])

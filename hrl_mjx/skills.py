@@ -14,7 +14,6 @@ import dataclasses
 import os
 from typing import Any
 
-import jax
 import jax.numpy as jnp
 from omegaconf import OmegaConf
 
@@ -59,17 +58,10 @@ def check_skill_run(key: str, run_dir: str, env_cfg) -> None:
 
 def load_skill(run_dir: str) -> Skill:
   """The worker, config and latest params + normaliser of a flat run, on the host's default device."""
-  from hrl_mjx.checkpoint import Checkpointer
-  from hrl_mjx.envs import GraspEnv
-  from hrl_mjx.train import build_configs
-  from hrl_mjx.trainer import make_trainer
+  from hrl_mjx.evaluate import load_run
 
-  train_cfg, env_cfg = build_configs(OmegaConf.load(os.path.join(run_dir, "config.yaml")))
-  trainer = make_trainer(GraspEnv(env_cfg), train_cfg)
-  ckpt = Checkpointer(run_dir)
-  state, _ = ckpt.restore(jax.eval_shape(trainer.init, jax.random.PRNGKey(0)))
-  ckpt.close()
-  return Skill(trainer.worker, train_cfg, {"params": state.worker_params, "normalizer": state.normalizer})
+  trainer, state, _ = load_run(run_dir, near_start=None)
+  return Skill(trainer.worker, trainer.cfg, {"params": state.worker_params, "normalizer": state.normalizer})
 
 
 def switch_worker(reacher: Skill, gripper: Skill) -> Level:
