@@ -97,7 +97,7 @@ def make_rollout(env: Env, cfg: TrainConfig, worker: Level, manager: Level | Non
       return Runner(tree_where(e, fresh, r.env_state), jnp.where(e, 0, r.t), jnp.zeros_like(e),
                     jnp.where(e, 0.0, r.ep_task_return), jnp.where(e, 0.0, r.ep_blended_return),
                     jnp.where(e[:, None], 0.0, r.ep_flags))
-    # Resets cost two mjx.forward calls: run them only when some episode ended.
+    # A reset costs kinematics and collision (GraspEnv._placed): run it only when some episode ended.
     return jax.lax.cond(jnp.any(runner.ended), reset, lambda r: r, runner)
 
   def step_alpha(alpha_window, t):

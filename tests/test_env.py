@@ -64,6 +64,30 @@ def test_observation_progress_counts_episode(env, rollout):
   np.testing.assert_allclose(rollout[10].obs[:, -1], 10 / env.config.episode_length, rtol=1e-4)
 
 
+def test_reset_state_matches_a_full_forward(env, batch_reset, batch_step):
+  """reset computes only kinematics and collision: what it reports, and the step after it, must be
+  those of a full mjx.forward of the same state."""
+  from mujoco import mjx
+
+  state = batch_reset(jax.random.PRNGKey(11))
+  forward = jax.jit(jax.vmap(lambda d: mjx.forward(env.mjx_model, d)))
+  # (forward renormalises the box's quaternion in qpos, by an ulp: keep reset's qpos, so that the
+  # two states differ only in the fields that a full forward computes)
+  full = state.replace(pipeline_state=forward(state.pipeline_state).replace(qpos=state.pipeline_state.qpos))
+  for name in ("site_xpos", "geom_xpos", "xpos"):
+    np.testing.assert_array_equal(getattr(state.pipeline_state, name), getattr(full.pipeline_state, name))
+  pads = np.concatenate(env._pad_contacts)  # the contacts the grasped metric reads (the box on the table
+  # rests at distance ~1e-9 there, where two compiled programs may round differently)
+  np.testing.assert_array_equal(state.pipeline_state._impl.contact.dist[:, pads],
+                                full.pipeline_state._impl.contact.dist[:, pads])
+  assert np.any(np.asarray(full.pipeline_state.qacc) != 0)  # the forward did compute dynamics reset skipped
+  action = jax.random.uniform(jax.random.PRNGKey(12), (BATCH, env.action_size), minval=-1, maxval=1)
+  a, b = batch_step(state, action), batch_step(full, action)
+  for x, y in ((a.obs, b.obs), (a.reward, b.reward), (a.pipeline_state.qpos, b.pipeline_state.qpos),
+               (a.pipeline_state.qvel, b.pipeline_state.qvel)):
+    np.testing.assert_array_equal(x, y)
+
+
 def test_reset_region_and_min_distance(env, batch_reset):
   cfg = env.config
   obj_id, hand_id = env.mj_model.site("object").id, env.mj_model.site("hand").id

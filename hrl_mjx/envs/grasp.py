@@ -219,7 +219,7 @@ class GraspEnv(Env):
       arm = self._home[:NUM_ARM_JOINTS] + jax.random.uniform(
           k_arm, (NUM_ARM_JOINTS,), minval=-cfg.home_noise, maxval=cfg.home_noise)
       robot_q = jnp.concatenate([arm, fingers])
-      home = mjx.forward(self.mjx_model, data.replace(qpos=data.qpos.at[: self._nq_robot].set(robot_q), ctrl=robot_q))
+      home = mjx.kinematics(self.mjx_model, data.replace(qpos=data.qpos.at[: self._nq_robot].set(robot_q)))
       obj_xy = self._sample_object_xy(k_obj, home.site_xpos[self._hand])
     if cfg.near_start > 0.0:  # the open claw above the object
       near_xy = jax.random.uniform(k_obj, (2,), minval=jnp.array([cfg.object_x[0], cfg.object_y[0]]),
@@ -233,14 +233,10 @@ class GraspEnv(Env):
         near = jax.random.bernoulli(k_near, cfg.near_start)
         robot_q, obj_xy = jnp.where(near, near_q, robot_q), jnp.where(near, near_xy, obj_xy)
     qpos = data.qpos.at[: self._nq_robot].set(robot_q)
-    if cfg.near_start == 0.0:
-      data = home  # as the paper's env always did: the second forward starts from the first
-    else:
-      data = data.replace(ctrl=robot_q)
     yaw = jnp.arctan2(obj_xy[1], obj_xy[0]) + cfg.object_yaw_noise * jax.random.uniform(k_yaw, minval=-1, maxval=1)
     obj_q = jnp.concatenate([obj_xy, jnp.array([self._obj_rest_z]), _yaw_quat(yaw)])
     qpos = qpos.at[self._obj_qadr : self._obj_qadr + 7].set(obj_q)
-    data = mjx.forward(self.mjx_model, data.replace(qpos=qpos))
+    data = self._placed(data.replace(qpos=qpos, ctrl=robot_q))
     info = {"rng": rng}
     if self._cartesian:
       info["hand_target"] = data.site_xpos[self._hand]
@@ -275,6 +271,16 @@ class GraspEnv(Env):
                          done=jnp.maximum(state.done, nan), metrics=metrics, info=info)
 
   # --- helpers ------------------------------------------------------------------------------
+
+  def _placed(self, data: mjx.Data) -> mjx.Data:
+    """Positions and contacts of a state at rest: what the observation and metrics read.
+
+    Not a full mjx.forward: the dynamics fields (qacc, constraint forces) stay as make_data left
+    them. mjx.step recomputes them all from qpos, qvel and ctrl before it integrates, so the
+    trajectory is the same, and the episode reset compiles to about half the program (two
+    mjx.forward calls were the larger part of the training iteration's compile time).
+    """
+    return mjx.collision(self.mjx_model, mjx.kinematics(self.mjx_model, data))
 
   def _sample_object_xy(self, rng: jax.Array, hand: jax.Array, tries: int = 16) -> jax.Array:
     """First of `tries` uniform draws in the region that is min_start_dist from the hand.
