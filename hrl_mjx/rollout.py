@@ -87,7 +87,7 @@ def init_runner(env: Env, cfg: TrainConfig, key: jax.Array) -> Runner:
 
 
 def make_rollout(env: Env, cfg: TrainConfig, worker: Level, manager: Level | None):
-  """rollout(worker_params, manager_params, normalizer, runner, key, deterministic, windows)."""
+  """rollout(worker_params, manager_params, normalizer, runner, key, deterministic, windows, ...)."""
   num_envs = cfg.envs
 
   def reset_ended(runner: Runner, key) -> Runner:
@@ -108,8 +108,13 @@ def make_rollout(env: Env, cfg: TrainConfig, worker: Level, manager: Level | Non
     return jnp.full(t.shape, cfg.flat_alpha)
 
   def rollout(worker_params, manager_params, normalizer, runner: Runner, key, deterministic=False,
-              windows: int = cfg.windows_per_iter, record_physics: bool = False):
-    """record_physics adds info["qpos"], info["qvel"] (the state each step reached) for rendering."""
+              windows: int = cfg.windows_per_iter, record_physics: bool = False, bias=None):
+    """record_physics adds info["qpos"], info["qvel"] (the state each step reached) for rendering.
+
+    bias: (b, N) of section 4 as traced scalars (TrainState.alpha_bias, .bias_after), or None for the
+    config's constants.
+    """
+    alpha_bias, bias_after = (cfg.alpha_bias, cfg.bias_after) if bias is None else bias
 
     def worker_step(carry, key):
       r, alpha_window = carry
@@ -157,8 +162,7 @@ def make_rollout(env: Env, cfg: TrainConfig, worker: Level, manager: Level | Non
         dist = manager.dist(manager_params, normalize(cfg, normalizer, obs))
         alpha_raw = manager.mode(dist) if deterministic else manager.sample(k_manager, dist)
         log_prob = manager.log_prob(alpha_raw, dist)
-        alpha = (rewards.biased_alpha(alpha_raw, r.t, cfg.bias_after, cfg.alpha_bias)
-                 if cfg.alpha_bias > 0 else alpha_raw)
+        alpha = rewards.biased_alpha(alpha_raw, r.t, bias_after, alpha_bias)  # b = 0: alpha itself
       else:
         alpha_raw = log_prob = alpha = jnp.zeros(num_envs)
       (r, _), (wb, m_rewards) = jax.lax.scan(worker_step, (r, alpha), jax.random.split(k_steps, cfg.tau))

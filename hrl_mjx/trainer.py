@@ -34,6 +34,11 @@ class TrainState:
   runner: Runner
   key: jax.Array
   iteration: jax.Array
+  # b and N of section 4 as data, not as constants of the program (like the learning rates in the
+  # optimiser states): plain and biased runs at one tau compile to one program, which the persistent
+  # cache then shares between them.
+  alpha_bias: jax.Array
+  bias_after: jax.Array
 
 
 @dataclasses.dataclass(frozen=True)
@@ -153,14 +158,16 @@ def make_trainer(env: Env, cfg: TrainConfig, shard_minibatches: Callable | None 
     normalizer = running_statistics.init_state(jax.ShapeDtypeStruct((obs_size,), jnp.float32))
     wo = optax.EmptyState() if cfg.frozen_skills else worker_tx.init(wp)
     state = TrainState(wp, mp, wo, manager_tx.init(mp) if manager else optax.EmptyState(),
-                       normalizer, init_runner(env, cfg, k_env), key, jnp.zeros((), jnp.int32))
+                       normalizer, init_runner(env, cfg, k_env), key, jnp.zeros((), jnp.int32),
+                       jnp.asarray(cfg.alpha_bias, jnp.float32), jnp.asarray(cfg.bias_after, jnp.int32))
     # No weak types: a restored checkpoint has none, and the iteration must compile to the same program
     # for a fresh and a resumed state (else every resume recompiles).
     return jax.tree.map(lambda x: jnp.asarray(x, jnp.asarray(x).dtype), state)
 
   def iteration(ts: TrainState):
     key, k_roll, k_w, k_m = jax.random.split(ts.key, 4)
-    runner, wb, mb = rollout(ts.worker_params, ts.manager_params, ts.normalizer, ts.runner, k_roll)
+    runner, wb, mb = rollout(ts.worker_params, ts.manager_params, ts.normalizer, ts.runner, k_roll,
+                             bias=(ts.alpha_bias, ts.bias_after))
     normalizer = ts.normalizer
     if cfg.normalize_obs:
       normalizer = running_statistics.update(normalizer, wb.obs, weights=wb.mask)
@@ -186,7 +193,7 @@ def make_trainer(env: Env, cfg: TrainConfig, shard_minibatches: Callable | None 
                 "alpha_std": jnp.sqrt(ppo.masked_mean((wb.alpha - ppo.masked_mean(wb.alpha, wb.mask)) ** 2, wb.mask))}
     finite = jax.tree.map(lambda x: jnp.all(jnp.isfinite(x)), (wp, mp))
     metrics |= {"params_finite": jnp.all(jnp.stack(jax.tree.leaves(finite))).astype(jnp.float32)}
-    new = TrainState(wp, mp, wo, mo, normalizer, runner, key, ts.iteration + 1)
+    new = TrainState(wp, mp, wo, mo, normalizer, runner, key, ts.iteration + 1, ts.alpha_bias, ts.bias_after)
     return new, metrics
 
   def evaluate(ts: TrainState, key, num_envs: int, physics: bool = False):
@@ -199,7 +206,8 @@ def make_trainer(env: Env, cfg: TrainConfig, shard_minibatches: Callable | None 
     erollout = make_rollout(env, ecfg, worker, manager)
     runner = init_runner(env, ecfg, key)
     _, wb, mb = erollout(ts.worker_params, ts.manager_params, ts.normalizer, runner, key,
-                         deterministic=True, windows=cfg.episode_length // cfg.tau, record_physics=physics)
+                         deterministic=True, windows=cfg.episode_length // cfg.tau, record_physics=physics,
+                         bias=(ts.alpha_bias, ts.bias_after))
     return wb, mb
 
   def train_from(ts: TrainState):

@@ -29,7 +29,8 @@ def toy_rollout(mode="flat", windows=4, **kw):
   keys = jnp.stack([jnp.array([i, 0], jnp.uint32) for i in range(4)])
   runner = init_runner(env, cfg, jax.random.PRNGKey(0)).replace(env_state=jax.vmap(env.reset)(keys))
   rollout = jax.jit(trainer.rollout, static_argnames=("deterministic", "windows"))
-  _, wb, mb = rollout(ts.worker_params, ts.manager_params, ts.normalizer, runner, jax.random.PRNGKey(1))
+  _, wb, mb = rollout(ts.worker_params, ts.manager_params, ts.normalizer, runner, jax.random.PRNGKey(1),
+                      bias=(ts.alpha_bias, ts.bias_after))  # as the trainer passes it: traced, from the state
   return cfg, wb, mb
 
 
@@ -77,6 +78,20 @@ def test_bias_applies_after_n_env_steps():
   raw = np.repeat(np.asarray(mb.alpha), TAU, axis=0)
   np.testing.assert_allclose(alpha[:10, 1], raw[:10, 1], rtol=1e-6)
   np.testing.assert_allclose(alpha[10:, 1], np.maximum(raw[10:, 1] - 0.5, 0), rtol=1e-6)
+
+
+def test_plain_and_biased_runs_share_one_program():
+  """b and N are data in the TrainState: experiments 1 and 2 at one tau compile to the same program."""
+  env = CountingEnv([0.0, 0.0])
+  texts = []
+  for bias, after in ((0.0, 100), (0.5, 10)):
+    cfg = TrainConfig(tau=TAU, envs=2, episode_length=20, windows_per_iter=2, num_minibatches=1, mode="hierarchical",
+                      worker_hidden=(8,), manager_hidden=(8,), alpha_bias=bias, bias_after=after)
+    trainer = make_trainer(env, cfg)
+    ts = trainer.init(jax.random.PRNGKey(0))
+    assert (float(ts.alpha_bias), int(ts.bias_after)) == (bias, after)
+    texts.append(jax.jit(trainer.iteration).lower(ts).as_text())
+  assert texts[0] == texts[1]
 
 
 @pytest.mark.parametrize("schedule, expected", [("constant", lambda t: np.full_like(t, 0.3)),
