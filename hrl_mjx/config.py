@@ -43,6 +43,10 @@ class TrainConfig:
   num_minibatches: int = 4
   max_grad_norm: float | None = None  # global gradient-norm clip per level; None: off (brax's default)
   normalize_obs: bool = True
+  # Normalised observations are clipped to [-obs_clip, obs_clip] (SB3's VecNormalize: 10); None: off.
+  # A feature that never moved (the object's height before the first lift) has a std near the floor
+  # of 1e-6, so its first change would otherwise enter the networks as a value in the thousands.
+  obs_clip: float | None = None
   normalize_advantage: bool = True
   worker_hidden: tuple[int, ...] = (256, 256)
   manager_hidden: tuple[int, ...] = (64, 64)
@@ -121,6 +125,8 @@ class TrainConfig:
          "(the manager's batch per iteration)")
     if self.max_grad_norm is not None:
       need("max_grad_norm", self.max_grad_norm > 0, "> 0 or null")
+    if self.obs_clip is not None:
+      need("obs_clip", self.obs_clip > 0, "> 0 or null")
 
   # --- derived sizes (never written back into the config) -----------------------------------
 

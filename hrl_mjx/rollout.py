@@ -76,7 +76,7 @@ def worker_input(cfg: TrainConfig, obs_norm: jax.Array, alpha: jax.Array) -> jax
 
 
 def normalize(cfg: TrainConfig, normalizer, obs):
-  return running_statistics.normalize(obs, normalizer) if cfg.normalize_obs else obs
+  return running_statistics.normalize(obs, normalizer, max_abs_value=cfg.obs_clip) if cfg.normalize_obs else obs
 
 
 def init_runner(env: Env, cfg: TrainConfig, key: jax.Array) -> Runner:

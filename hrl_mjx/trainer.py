@@ -169,11 +169,14 @@ def make_trainer(env: Env, cfg: TrainConfig, shard_minibatches: Callable | None 
     runner, wb, mb = rollout(ts.worker_params, ts.manager_params, ts.normalizer, ts.runner, k_roll,
                              bias=(ts.alpha_bias, ts.bias_after))
     normalizer = ts.normalizer
+    metrics = episode_metrics(wb)
     if cfg.normalize_obs:
+      # The largest |normalised observation| the policies saw in this rollout, before any obs_clip.
+      seen = jnp.abs(running_statistics.normalize(wb.obs, normalizer)) * wb.mask[..., None]
+      metrics["obs_abs_max"] = jnp.max(seen)
       normalizer = running_statistics.update(normalizer, wb.obs, weights=wb.mask)
     norm = lambda x: normalize(cfg, normalizer, x)  # noqa: E731
     wp, wo = ts.worker_params, ts.worker_opt
-    metrics = episode_metrics(wb)
     if not cfg.frozen_skills:
       w_batch = _level_batch(
           worker, wp, worker_input(cfg, norm(wb.obs), wb.alpha),

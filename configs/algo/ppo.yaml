@@ -12,6 +12,7 @@ epochs: 4                 # passes over each iteration's batch
 num_minibatches: 4        # minibatches per pass (same count for both levels); must divide envs * windows_per_iter
 max_grad_norm: null       # global gradient-norm clip of each level (actor + critic); null: off, as in brax
 normalize_obs: true       # running mean/std normalisation of observations
+obs_clip: null            # clip normalised observations to [-obs_clip, obs_clip]; null: off (brax's default)
 normalize_advantage: true # standardise advantages per batch
 worker_hidden: [256, 256] # worker actor and critic hidden layers
 manager_hidden: [64, 64]  # manager actor and critic hidden layers
