@@ -47,6 +47,11 @@ class TrainConfig:
   # A feature that never moved (the object's height before the first lift) has a std near the floor
   # of 1e-6, so its first change would otherwise enter the networks as a value in the thousands.
   obs_clip: float | None = None
+  # Floor of the normaliser's std (brax's running_statistics: 1e-6). Raise it (e.g. to 0.01, in the
+  # observation's units: metres, radians) so that a feature that has barely moved so far (the object's
+  # height: std 1.4 mm over 800k steps of grasping without lifting) does not turn its first real
+  # change (a 5 cm lift: 35 std) into an input far outside what the networks were trained on.
+  obs_std_min: float = 1e-6
   normalize_advantage: bool = True
   worker_hidden: tuple[int, ...] = (256, 256)
   manager_hidden: tuple[int, ...] = (64, 64)
@@ -127,6 +132,7 @@ class TrainConfig:
       need("max_grad_norm", self.max_grad_norm > 0, "> 0 or null")
     if self.obs_clip is not None:
       need("obs_clip", self.obs_clip > 0, "> 0 or null")
+    need("obs_std_min", self.obs_std_min > 0, "> 0")
 
   # --- derived sizes (never written back into the config) -----------------------------------
 

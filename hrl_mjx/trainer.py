@@ -174,7 +174,7 @@ def make_trainer(env: Env, cfg: TrainConfig, shard_minibatches: Callable | None 
       # The largest |normalised observation| the policies saw in this rollout, before any obs_clip.
       seen = jnp.abs(running_statistics.normalize(wb.obs, normalizer)) * wb.mask[..., None]
       metrics["obs_abs_max"] = jnp.max(seen)
-      normalizer = running_statistics.update(normalizer, wb.obs, weights=wb.mask)
+      normalizer = running_statistics.update(normalizer, wb.obs, weights=wb.mask, std_min_value=cfg.obs_std_min)
     norm = lambda x: normalize(cfg, normalizer, x)  # noqa: E731
     wp, wo = ts.worker_params, ts.worker_opt
     if not cfg.frozen_skills:

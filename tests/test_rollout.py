@@ -10,7 +10,7 @@ import pytest
 
 from hrl_mjx import rewards
 from hrl_mjx.config import TrainConfig
-from hrl_mjx.rollout import init_runner
+from hrl_mjx.rollout import init_runner, normalize
 from hrl_mjx.trainer import make_trainer
 
 from toy_env import CountingEnv
@@ -92,6 +92,21 @@ def test_plain_and_biased_runs_share_one_program():
     assert (float(ts.alpha_bias), int(ts.bias_after)) == (bias, after)
     texts.append(jax.jit(trainer.iteration).lower(ts).as_text())
   assert texts[0] == texts[1]
+
+
+def test_obs_std_floor_and_clip():
+  """obs_std_min floors the normaliser's std; obs_clip bounds what the networks see; obs_abs_max
+  reports the unclipped extreme (features 2 and 3 are constants: std 0 before the floor)."""
+  env = CountingEnv([0.0, 0.0])
+  cfg = TrainConfig(tau=TAU, envs=2, episode_length=20, windows_per_iter=2, num_minibatches=1, mode="flat",
+                    worker_hidden=(8,), obs_clip=0.5, obs_std_min=0.25)
+  trainer = make_trainer(env, cfg)
+  ts, metrics = jax.jit(trainer.iteration)(trainer.init(jax.random.PRNGKey(0)))
+  std = np.asarray(ts.normalizer.std)
+  assert std.min() == pytest.approx(0.25) and std[0] > 0.25  # the floor binds on the constants only
+  seen = np.asarray(normalize(cfg, ts.normalizer, jnp.array([[100.0, -100.0, 1.0]])))
+  np.testing.assert_allclose(seen[0, :2], [0.5, -0.5])
+  assert float(metrics["obs_abs_max"]) > 0.5  # counts up to 9 under the initial (0, 1) statistics
 
 
 @pytest.mark.parametrize("schedule, expected", [("constant", lambda t: np.full_like(t, 0.3)),

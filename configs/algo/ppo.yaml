@@ -13,6 +13,7 @@ num_minibatches: 4        # minibatches per pass (same count for both levels); m
 max_grad_norm: null       # global gradient-norm clip of each level (actor + critic); null: off, as in brax
 normalize_obs: true       # running mean/std normalisation of observations
 obs_clip: null            # clip normalised observations to [-obs_clip, obs_clip]; null: off (brax's default)
+obs_std_min: 1.0e-6       # floor of the normaliser's std (brax's default); e.g. 0.01 keeps a first lift of the object in range
 normalize_advantage: true # standardise advantages per batch
 worker_hidden: [256, 256] # worker actor and critic hidden layers
 manager_hidden: [64, 64]  # manager actor and critic hidden layers
