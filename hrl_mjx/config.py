@@ -44,8 +44,8 @@ class TrainConfig:
   max_grad_norm: float | None = None  # global gradient-norm clip per level; None: off (brax's default)
   normalize_obs: bool = True
   # Normalised observations are clipped to [-obs_clip, obs_clip] (SB3's VecNormalize: 10); None: off.
-  # A feature that never moved (the object's height before the first lift) has a std near the floor
-  # of 1e-6, so its first change would otherwise enter the networks as a value in the thousands.
+  # A feature that has barely moved (the object's height before the first lift) has a tiny std, so its
+  # first real change would otherwise enter the networks tens of stds out (see obs_std_min).
   obs_clip: float | None = None
   # Floor of the normaliser's std (brax's running_statistics: 1e-6). Raise it (e.g. to 0.01, in the
   # observation's units: metres, radians) so that a feature that has barely moved so far (the object's

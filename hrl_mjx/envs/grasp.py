@@ -277,8 +277,8 @@ class GraspEnv(Env):
 
     Not a full mjx.forward: the dynamics fields (qacc, constraint forces) stay as make_data left
     them. mjx.step recomputes them all from qpos, qvel and ctrl before it integrates, so the
-    trajectory is the same, and the episode reset compiles to about half the program (two
-    mjx.forward calls were the larger part of the training iteration's compile time).
+    trajectory is the same bit for bit, and the training iteration, whose reset held two full
+    mjx.forward calls, compiles about 15 % faster (benchmarks/PERF_NOTES.md).
     """
     return mjx.collision(self.mjx_model, mjx.kinematics(self.mjx_model, data))
 
