@@ -13,6 +13,7 @@ MODES = ("hierarchical", "flat")
 REWARDS = ("task", "blended")
 SCHEDULES = ("constant", "linear")
 MANAGER_ACTIONS = ("beta", "choice")
+WORKER_MEANS = ("linear", "tanh")
 
 
 class ConfigError(ValueError):
@@ -56,6 +57,7 @@ class TrainConfig:
   worker_hidden: tuple[int, ...] = (256, 256)
   manager_hidden: tuple[int, ...] = (64, 64)
   init_log_std: float = -1.0  # worker's initial log std of its Gaussian (action units: [-1, 1])
+  worker_mean: str = "linear"  # linear: the Gaussian's mean unbounded (CleanRL) | tanh: kept in [-1, 1]
   manager_reward: str = "task"  # task | blended: what the manager's semi-MDP reward sums
   manager_action: str = "beta"  # beta: alpha in (0, 1) | choice: alpha in {0, 1}, a hard pick of a sub-task
   # Klimek et al.'s baseline: run folders of two flat runs whose workers act, frozen, when alpha is 1
@@ -113,6 +115,7 @@ class TrainConfig:
         need(key, self.manager_action == "choice", "null unless manager_action=choice (each skill acts alone)")
         need(key, self.alpha_bias == 0.0, "null unless alpha_bias=0 (a bias would override the manager's choice)")
     need("flat_alpha_schedule", self.flat_alpha_schedule in SCHEDULES, f"one of {', '.join(SCHEDULES)}")
+    need("worker_mean", self.worker_mean in WORKER_MEANS, f"one of {', '.join(WORKER_MEANS)}")
     need("alpha_bias", 0.0 <= self.alpha_bias <= 1.0, "in [0, 1]")
     need("flat_alpha", 0.0 <= self.flat_alpha <= 1.0, "in [0, 1]")
     need("lr", self.lr > 0, "> 0")

@@ -89,3 +89,19 @@ def test_gaussian_log_prob_matches_scipy():
   expected = stats.norm.logpdf(x, mean, np.exp(log_std)).sum(-1)
   np.testing.assert_allclose(networks.gaussian_log_prob(x, mean, log_std), expected, rtol=1e-5)
   np.testing.assert_allclose(networks.gaussian_entropy(log_std), stats.norm.entropy(0, np.exp(log_std)).sum(-1), rtol=1e-5)
+
+
+@pytest.mark.parametrize("bound", ["linear", "tanh"])
+def test_worker_mean_bound(bound):
+  """worker_mean=tanh keeps the Gaussian's mean inside the action box, however large the net's output."""
+  import jax
+
+  worker = networks.make_worker(3, 2, (8,), mean_bound=bound)
+  params = jax.tree.map(lambda x: 50.0 * x, worker.init(jax.random.PRNGKey(0)))  # a net far from init
+  mean, _ = worker.dist(params, 10.0 * jax.random.normal(jax.random.PRNGKey(1), (256, 3)))
+  peak = float(jnp.abs(mean).max())
+  if bound == "tanh":
+    assert peak <= 1.0
+    np.testing.assert_allclose(worker.mode((mean, None)), mean)  # deterministic action = bounded mean
+  else:
+    assert peak > 1.0  # the same net, unbounded, leaves the box

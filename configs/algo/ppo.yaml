@@ -18,3 +18,4 @@ normalize_advantage: true # standardise advantages per batch
 worker_hidden: [256, 256] # worker actor and critic hidden layers
 manager_hidden: [64, 64]  # manager actor and critic hidden layers
 init_log_std: -1.0        # worker's initial Gaussian log std, in action units ([-1, 1] spans a joint's range)
+worker_mean: linear       # linear: the worker Gaussian's mean is unbounded (CleanRL) | tanh: kept inside the action box [-1, 1]

@@ -8,8 +8,9 @@
 # - d(H, C) enters both sub-task rewards as tanh(10 d) - 1 (reach_shape=tanh): steep near the object.
 # - shorter episodes (200 steps, 4 s: the scripted grasp needs 3.3 s), tau = 10, gamma 0.97.
 # - a stable worker: gradients clipped to norm 1, normalised observations clipped to +-10 and their
-#   std floored at 1 cm (radians for joints). Without them the worker's PPO updates blew up (approx KL
-#   in the hundreds) as soon as it gripped, and its grasp collapsed (benchmarks/RESULTS.md).
+#   std floored at 1 cm (radians for joints), and the Gaussian's mean kept in the action box by a tanh.
+#   Without them the worker's PPO updates blew up (approx KL in the hundreds, its mean actions in the
+#   hundreds where the env clips at 1) as soon as it gripped or lifted, and it collapsed (benchmarks/RESULTS.md).
 mode: hierarchical
 tau: 10
 envs: 4096
@@ -34,3 +35,4 @@ algo:
   max_grad_norm: 1.0
   obs_clip: 10.0
   obs_std_min: 0.01
+  worker_mean: tanh

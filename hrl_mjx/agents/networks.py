@@ -1,7 +1,7 @@
 """Manager and worker networks and their action distributions.
 
 Worker: a Gaussian over raw actions with a state-independent log std (CleanRL's continuous PPO);
-the env clips actions to [-1, 1]. Manager: a Beta distribution over alpha in (0, 1), a proper
+the env clips actions to [-1, 1]; its mean optionally bounded to [-1, 1] by a tanh. Manager: a Beta distribution over alpha in (0, 1), a proper
 bounded distribution with an exact log-probability; or, for a hard choice between the two sub-tasks
 (Klimek et al.), a Bernoulli over alpha in {0, 1}. Each level has its own actor and critic.
 """
@@ -34,13 +34,20 @@ class MLP(nn.Module):
 
 
 class GaussianActor(nn.Module):
+  """mean_bound: tanh keeps the mean inside the env's action box [-1, 1]; linear (CleanRL) leaves it
+  free, and a mean beyond the box, where the env clips every action alike, can drift without bound
+  (measured: |mean| in the hundreds and approx KL in the thousands when a grasp run collapsed)."""
+
   hidden: Sequence[int]
   action_size: int
   init_log_std: float = -0.5
+  mean_bound: str = "linear"
 
   @nn.compact
   def __call__(self, obs):
     mean = MLP(self.hidden, self.action_size, head_scale=0.01)(obs)
+    if self.mean_bound == "tanh":
+      mean = jnp.tanh(mean)
     log_std = self.param("log_std", nn.initializers.constant(self.init_log_std), (self.action_size,))
     return mean, jnp.broadcast_to(log_std, mean.shape)
 
@@ -150,9 +157,10 @@ def _level(actor: nn.Module, critic: nn.Module, obs_size: int, **fns) -> Level:
                value=lambda p, obs: critic.apply(p["critic"], obs), **fns)
 
 
-def make_worker(obs_size: int, action_size: int, hidden: Sequence[int], init_log_std: float = -0.5) -> Level:
+def make_worker(obs_size: int, action_size: int, hidden: Sequence[int], init_log_std: float = -0.5,
+                mean_bound: str = "linear") -> Level:
   return _level(
-      GaussianActor(tuple(hidden), action_size, init_log_std), Critic(tuple(hidden)), obs_size,
+      GaussianActor(tuple(hidden), action_size, init_log_std, mean_bound), Critic(tuple(hidden)), obs_size,
       sample=lambda key, d: gaussian_sample(key, *d),
       mode=lambda d: d[0],
       log_prob=lambda x, d: gaussian_log_prob(x, *d),
