@@ -67,7 +67,8 @@ def test_multirun_one_folder_per_job_and_seeds_differ(trained, tmp_path):
 @pytest.mark.parametrize("arg, key", [("tau=0", "tau"), ("tau=7", "tau"), ("mode=feudal", "mode"),
                                       ("alpha_bias=1.5", "alpha_bias"), ("env.c2=-1", "env.c2"), ("lr=0", "lr"),
                                       ("algo.num_minibatches=3", "num_minibatches"), ("envs=0", "envs"),
-                                      ("algo.obs_clip=0", "obs_clip"), ("algo.obs_std_min=-1", "obs_std_min"),
+                                      ("algo.obs_clip=0", "obs_clip"), ("algo.obs_clip=true", "obs_clip"),
+                                      ("algo.obs_std_min=-1", "obs_std_min"), ("algo.obs_std_min=null", "obs_std_min"),
                                       ("algo.worker_mean=sigmoid", "worker_mean")])
 def test_bad_values_name_the_key(arg, key):
   with pytest.raises(UsageError, match=key):

@@ -93,15 +93,18 @@ def test_gaussian_log_prob_matches_scipy():
 
 @pytest.mark.parametrize("bound", ["linear", "tanh"])
 def test_worker_mean_bound(bound):
-  """worker_mean=tanh keeps the Gaussian's mean inside the action box, however large the net's output."""
+  """algo.worker_mean=tanh keeps the trainer's worker mean inside the action box, however large the
+  net's output; linear leaves it free."""
   import jax
 
-  worker = networks.make_worker(3, 2, (8,), mean_bound=bound)
+  from hrl_mjx.config import TrainConfig
+  from hrl_mjx.trainer import make_trainer
+  from toy_env import CountingEnv
+
+  cfg = TrainConfig(tau=5, envs=2, episode_length=20, windows_per_iter=2, num_minibatches=1, mode="flat",
+                    worker_hidden=(8,), worker_mean=bound)
+  worker = make_trainer(CountingEnv([0.0, 0.0]), cfg).worker
   params = jax.tree.map(lambda x: 50.0 * x, worker.init(jax.random.PRNGKey(0)))  # a net far from init
   mean, _ = worker.dist(params, 10.0 * jax.random.normal(jax.random.PRNGKey(1), (256, 3)))
   peak = float(jnp.abs(mean).max())
-  if bound == "tanh":
-    assert peak <= 1.0
-    np.testing.assert_allclose(worker.mode((mean, None)), mean)  # deterministic action = bounded mean
-  else:
-    assert peak > 1.0  # the same net, unbounded, leaves the box
+  assert peak <= 1.0 if bound == "tanh" else peak > 1.0

@@ -19,7 +19,7 @@ lr: 1.0e-3
 manager_lr: 1.0e-3
 manager_reward: task
 alpha_bias: 0.0
-checkpoint_every: 200      # a 4,096-env checkpoint takes about 1.2 s on an H100: every 10 iterations cost 30 % of the budget
+checkpoint_every: 200      # a 4,096-env checkpoint takes about 1.2 s on an H100: every 10 iterations cost 30 % of the budget (at CPU sizes pass checkpoint_every=10: `best` is only kept at checkpoints)
 env:
   episode_length: 200
   action_mode: cartesian
