@@ -197,7 +197,8 @@ def make_trainer(env: Env, cfg: TrainConfig, shard_minibatches: Callable | None 
                 "alpha_std": jnp.sqrt(ppo.masked_mean((wb.alpha - ppo.masked_mean(wb.alpha, wb.mask)) ** 2, wb.mask))}
     finite = jax.tree.map(lambda x: jnp.all(jnp.isfinite(x)), (wp, mp))
     metrics |= {"params_finite": jnp.all(jnp.stack(jax.tree.leaves(finite))).astype(jnp.float32)}
-    new = TrainState(wp, mp, wo, mo, normalizer, runner, key, ts.iteration + 1, ts.alpha_bias, ts.bias_after)
+    new = ts.replace(worker_params=wp, manager_params=mp, worker_opt=wo, manager_opt=mo, normalizer=normalizer,
+                     runner=runner, key=key, iteration=ts.iteration + 1)  # the bias fields carry over
     return new, metrics
 
   def evaluate(ts: TrainState, key, num_envs: int, physics: bool = False):
