@@ -82,7 +82,8 @@ def run_cell(name: str, overrides: list[str], seeds: int, eval_episodes: int, ou
   states, metrics = jax.block_until_ready(train(states))
   train_s = time.perf_counter() - start
   # Every cell is evaluated from the paper's home starts, also the gripper skill trained near the object.
-  home = trainer if env_cfg.near_start == 0 else make_trainer(GraspEnv(dataclasses.replace(env_cfg, near_start=0.0)), train_cfg)
+  home = trainer if env_cfg.near_start == env_cfg.held_start == 0 else make_trainer(
+      GraspEnv(dataclasses.replace(env_cfg, near_start=0.0, held_start=0.0)), train_cfg)
   evaluate = jax.jit(jax.vmap(lambda s, k: home.evaluate(s, k, eval_episodes)[0]))
   wb = jax.device_get(evaluate(states, jax.random.split(jax.random.PRNGKey(12345), seeds)))
   metrics = jax.device_get(metrics)

@@ -31,13 +31,14 @@ def load_run(run_dir: str, checkpoint: str = "latest", near_start: float | None 
 
   near_start: the env's share of episodes starting near the object, in the trainer's episodes
   (evaluate, render); 0 (default): the paper's home starts, whatever the run trained on; None: as trained.
+  A number also turns off the held starts (env.held_start) the run may have trained with.
   """
   check_run(run_dir, checkpoint)
   train_cfg, env_cfg = build_configs(OmegaConf.load(os.path.join(run_dir, "config.yaml")))
   if near_start is not None:
     if isinstance(near_start, bool) or not isinstance(near_start, (int, float)) or not 0.0 <= near_start <= 1.0:
       raise UsageError(f"near_start={near_start!r} is invalid: must be in [0, 1] or null (as in training)")
-    env_cfg = dataclasses.replace(env_cfg, near_start=float(near_start))
+    env_cfg = dataclasses.replace(env_cfg, near_start=float(near_start), held_start=0.0)
 
   import jax
 
@@ -99,7 +100,7 @@ def evaluate(run_dir: str, episodes: int = 16, seed: int = 12345, checkpoint: st
   trainer, state, step = load_run(run_dir, checkpoint, near_start)
   wb, _ = jax.jit(trainer.evaluate, static_argnums=2)(state, jax.random.PRNGKey(seed), episodes)
   summary = {"run_dir": os.path.abspath(run_dir), "checkpoint": checkpoint, "step": int(step),
-             "near_start": trainer.env.config.near_start}
+             "near_start": trainer.env.config.near_start, "held_start": trainer.env.config.held_start}
   summary |= summarize(jax.device_get(wb))
   write_eval(run_dir, summary, np.asarray(wb.alpha))
   return summary

@@ -212,10 +212,50 @@ def test_near_start_puts_the_open_claw_above_the_object():
   np.testing.assert_allclose(state.metrics["finger_dist"], env._open_width, atol=1e-4)
 
 
+def test_held_start_puts_the_object_between_the_closed_pads():
+  """held_start=0.4 beside near_start=0.3, a reverse curriculum for the lift: 40 % of the episodes
+  start with the object lifted 1 cm to held_height, the hand at its centre and both pads on it; held
+  this way it stays up with the claw closed and falls when the claw opens. The three kinds of start
+  are disjoint (one uniform draw decides)."""
+  cfg = GraspConfig(action_mode="cartesian", hand_step=0.01, grip_grasp=1.5, grip_lift=3.0,  # the step of
+                    near_start=0.3, held_start=0.4, held_height=0.06)  # the cartesian test: one compile
+  env = GraspEnv(cfg)
+  n = 128
+  state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(4), n))
+  m = {k: np.asarray(v) for k, v in state.metrics.items()}
+  held = m["grasped"] == 1.0
+  near = ~held & (m["hand_object_dist"] < cfg.near_height + 2 * cfg.near_noise)
+  home = ~held & ~near
+  assert 0.3 < held.mean() < 0.5 and 0.2 < near.mean() < 0.4, (held.mean(), near.mean())
+  assert np.all(m["hand_object_dist"][held] < 1e-4)
+  assert np.all((m["object_height"][held] >= 0.01 - 1e-6) & (m["object_height"][held] <= 0.06 + 1e-6))
+  assert m["object_height"][held].std() > 0.01, "held heights must spread over [1 cm, held_height]"
+  assert np.all(m["finger_dist"][held] < env._open_width - 0.04)
+  assert np.all(np.abs(m["object_height"][~held]) < 1e-6) and np.all(m["hand_object_dist"][home] >= cfg.min_start_dist - 1e-6)
+  step = jax.jit(jax.vmap(env.step))
+
+  def hold(claw, steps=15):
+    s = state
+    for _ in range(steps):
+      s = step(s, jnp.tile(jnp.array([0.0, 0.0, 0.0, claw]), (n, 1)))
+    return {k: np.asarray(v)[held] for k, v in s.metrics.items()}
+
+  closed, opened = hold(-0.6), hold(1.0)
+  high = m["object_height"][held] > 0.025  # the arm sags about 1 cm under the load before it settles
+  assert np.all(closed["grasped"] == 1.0) and high.sum() > 10 and np.all(closed["object_height"][high] > 0.01)
+  assert np.all(opened["grasped"] == 0.0) and np.all(opened["object_height"] < 0.002)
+
+
 @pytest.mark.parametrize("key, value", [("c1", 0.5), ("c2", -1.0), ("c3", 0.0), ("episode_length", 0),
                                         ("sim_dt", 0.03), ("min_start_dist", 5.0), ("action_mode", "torque"),
                                         ("hand_step", 0.0), ("grip_lift", -1.0),
-                                        ("near_start", 1.5), ("near_noise", -0.01)])
+                                        ("near_start", 1.5), ("near_noise", -0.01), ("held_start", 1.5),
+                                        ("held_height", 0.005)])
 def test_config_refuses_bad_values(key, value):
   with pytest.raises(ValueError, match=f"env.{key}"):
     dataclasses.replace(GraspConfig(), **{key: value})
+
+
+def test_near_and_held_starts_must_share_one_episode_budget():
+  with pytest.raises(ValueError, match=r"env.held_start=0.5 is invalid: must be in \[0, 1 - near_start\] = \[0, 0.4\]"):
+    GraspConfig(near_start=0.6, held_start=0.5)

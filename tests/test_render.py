@@ -1,5 +1,7 @@
 """Rendering: the physics trajectory of trainer.evaluate, the CLI's filmstrip and video, bad input, MUJOCO_GL."""
 
+import os
+
 import numpy as np
 import pytest
 from PIL import Image
@@ -25,6 +27,25 @@ def test_evaluate_records_the_state_each_step_reached(trained):
   assert wb.info["qvel"].shape == (LENGTH, EPISODES, trainer.env.mj_model.nv)
   np.testing.assert_allclose(qpos[..., :6], next_obs[..., :6], atol=1e-6)  # obs starts with the 6 robot joints
   assert np.abs(qpos[-1, :, :4] - qpos[0, :, :4]).max() > 0.05  # the arm moved over the episode
+
+
+def test_load_run_starts_at_home_unless_told_otherwise(trained, tmp_path):
+  """Evaluation and rendering read the paper's home starts: a run trained with near and held starts
+  (the curricula) loads with both off, and with near_start=None as it trained."""
+  import shutil
+
+  from omegaconf import OmegaConf
+
+  from hrl_mjx.evaluate import load_run
+
+  run = str(tmp_path / "run")
+  shutil.copytree(trained, run)
+  cfg = OmegaConf.load(os.path.join(run, "config.yaml"))
+  cfg.env.near_start, cfg.env.held_start = 0.2, 0.3
+  OmegaConf.save(cfg, os.path.join(run, "config.yaml"))
+  home, as_trained = load_run(run)[0].env.config, load_run(run, near_start=None)[0].env.config
+  assert (home.near_start, home.held_start) == (0.0, 0.0)
+  assert (as_trained.near_start, as_trained.held_start) == (0.2, 0.3)
 
 
 @pytest.fixture(scope="module")

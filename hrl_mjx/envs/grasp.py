@@ -29,6 +29,7 @@ REACH_SHAPES = ("linear", "tanh")
 # Box the cartesian hand target is kept in (metres, arm base frame): above the table, within reach.
 WORKSPACE_LO = (0.08, -0.35, 0.005)
 WORKSPACE_HI = (0.50, 0.35, 0.30)
+HELD_MIN_HEIGHT = 0.01  # a held start lifts the object at least this much: the pads then clear the table
 
 
 @dataclasses.dataclass(frozen=True)
@@ -52,6 +53,13 @@ class GraspConfig:
   near_start: float = 0.0
   near_height: float = 0.06
   near_noise: float = 0.02
+  # The share of episodes (drawn apart from near_start's, which it must leave room for) that start
+  # with the object already held: both pads pressed 1 mm into its faces, the hand at its centre, the
+  # object lifted uniformly between 1 cm (the pads clear the table) and held_height above its rest.
+  # A reverse curriculum for the lift: the worker meets the states where holding and going up pay
+  # before it can reach them on its own. 0: the paper's starts.
+  held_start: float = 0.0
+  held_height: float = 0.05
   # Eq. 16: r_gripper = c1 d(H,C) + c2 1[d(H,C) < eps] + c3 d(FT1,FT2); the paper fixes only the
   # signs c1, c3 < 0 < c2.
   c1: float = -1.0
@@ -94,6 +102,9 @@ class GraspConfig:
         ("near_start", 0.0 <= self.near_start <= 1.0, "in [0, 1] (the share of episodes starting near the object)"),
         ("near_height", self.near_height >= 0, ">= 0 (metres above the object's centre)"),
         ("near_noise", self.near_noise >= 0, ">= 0 (metres)"),
+        ("held_start", 0.0 <= self.held_start <= 1.0 - self.near_start,
+         f"in [0, 1 - near_start] = [0, {1.0 - self.near_start:g}] (the share of episodes starting held)"),
+        ("held_height", self.held_height >= HELD_MIN_HEIGHT, f">= {HELD_MIN_HEIGHT} (metres above rest)"),
         ("action_mode", self.action_mode in ACTION_MODES, f"one of {', '.join(ACTION_MODES)}"),
         ("hand_step", self.hand_step > 0, "> 0 (metres per control step)"),
         ("reach_shape", self.reach_shape in REACH_SHAPES, f"one of {', '.join(REACH_SHAPES)}"),
@@ -186,6 +197,9 @@ class GraspEnv(Env):
     open_claw.qpos[NUM_ARM_JOINTS : self._nq_robot] = FINGER_OPEN
     mujoco.mj_kinematics(m, open_claw)
     self._open_width = float(np.linalg.norm(open_claw.site_xpos[self._ft1] - open_claw.site_xpos[self._ft2]))
+    # Held starts: the finger opening at which each pad's surface is 1 mm inside the object's face.
+    pad = m.geom("pad1")
+    self._held_finger = float(m.geom("object").size[1] - abs(pad.pos[1]) + pad.size[0] - 1e-3)
 
   # --- brax Env API -------------------------------------------------------------------------
 
@@ -213,28 +227,39 @@ class GraspEnv(Env):
     cfg = self.config
     rng, k_arm, k_obj, k_yaw = jax.random.split(rng, 4)
     k_near = jax.random.fold_in(k_yaw, 1)  # apart, so that home starts draw what they always drew
+    # Which start: u < near_start near, the next held_start of [0, 1) held, the rest home.
+    u = jax.random.uniform(k_near)
     data = mjx.make_data(self.mjx_model)
     fingers = self._home[NUM_ARM_JOINTS:]
+    obj_z = jnp.asarray(self._obj_rest_z)
     if cfg.near_start < 1.0:  # home: the object is placed far enough from where the hand is
       arm = self._home[:NUM_ARM_JOINTS] + jax.random.uniform(
           k_arm, (NUM_ARM_JOINTS,), minval=-cfg.home_noise, maxval=cfg.home_noise)
       robot_q = jnp.concatenate([arm, fingers])
       home = mjx.kinematics(self.mjx_model, data.replace(qpos=data.qpos.at[: self._nq_robot].set(robot_q)))
       obj_xy = self._sample_object_xy(k_obj, home.site_xpos[self._hand])
+    if cfg.near_start > 0.0 or cfg.held_start > 0.0:  # an object anywhere in its region
+      region_xy = jax.random.uniform(k_obj, (2,), minval=jnp.array([cfg.object_x[0], cfg.object_y[0]]),
+                                     maxval=jnp.array([cfg.object_x[1], cfg.object_y[1]]))
     if cfg.near_start > 0.0:  # the open claw above the object
-      near_xy = jax.random.uniform(k_obj, (2,), minval=jnp.array([cfg.object_x[0], cfg.object_y[0]]),
-                                   maxval=jnp.array([cfg.object_x[1], cfg.object_y[1]]))
-      above = jnp.concatenate([near_xy, jnp.array([self._obj_rest_z + cfg.near_height])])
+      above = jnp.concatenate([region_xy, jnp.array([self._obj_rest_z + cfg.near_height])])
       near_q = jnp.concatenate(
           [arm_ik(above + jax.random.uniform(k_arm, (3,), minval=-cfg.near_noise, maxval=cfg.near_noise)), fingers])
       if cfg.near_start == 1.0:
-        robot_q, obj_xy = near_q, near_xy
+        robot_q, obj_xy = near_q, region_xy
       else:
-        near = jax.random.bernoulli(k_near, cfg.near_start)
-        robot_q, obj_xy = jnp.where(near, near_q, robot_q), jnp.where(near, near_xy, obj_xy)
+        near = u < cfg.near_start
+        robot_q, obj_xy = jnp.where(near, near_q, robot_q), jnp.where(near, region_xy, obj_xy)
+    if cfg.held_start > 0.0:  # the object lifted between the closed pads, the hand at its centre
+      held = (u >= cfg.near_start) & (u < cfg.near_start + cfg.held_start)
+      lift = jax.random.uniform(jax.random.fold_in(k_yaw, 2), minval=HELD_MIN_HEIGHT, maxval=cfg.held_height)
+      centre = jnp.concatenate([region_xy, (self._obj_rest_z + lift)[None]])
+      held_q = jnp.concatenate([arm_ik(centre), jnp.full(2, self._held_finger)])
+      robot_q, obj_xy = jnp.where(held, held_q, robot_q), jnp.where(held, region_xy, obj_xy)
+      obj_z = jnp.where(held, centre[2], obj_z)
     qpos = data.qpos.at[: self._nq_robot].set(robot_q)
     yaw = jnp.arctan2(obj_xy[1], obj_xy[0]) + cfg.object_yaw_noise * jax.random.uniform(k_yaw, minval=-1, maxval=1)
-    obj_q = jnp.concatenate([obj_xy, jnp.array([self._obj_rest_z]), _yaw_quat(yaw)])
+    obj_q = jnp.concatenate([obj_xy, obj_z[None], _yaw_quat(yaw)])
     qpos = qpos.at[self._obj_qadr : self._obj_qadr + 7].set(obj_q)
     data = self._placed(data.replace(qpos=qpos, ctrl=robot_q))
     info = {"rng": rng}
