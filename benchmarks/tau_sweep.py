@@ -124,6 +124,23 @@ def run_cell(name: str, overrides: list[str], seeds: int, eval_episodes: int, ou
   return row
 
 
+def run_cells(cells: list[tuple[str, list[str]]], extra: list[str], seeds: int, eval_episodes: int,
+              out: str) -> list[dict]:
+  """run_cell for each (name, overrides + extra), each in a fresh process; their summary rows."""
+  if os.path.exists(os.path.join(out, "summary.json")):
+    sys.exit(f"error: out={out!r} already holds a sweep (summary.json): pass another --out")
+  rows = []
+  for name, overrides in cells:
+    cmd = [sys.executable, os.path.abspath(__file__), "--cell", name, json.dumps(overrides + extra),
+           "--seeds", str(seeds), "--eval-episodes", str(eval_episodes), "--out", out]
+    print(f"[{len(rows) + 1}/{len(cells)}] {name}: {' '.join(overrides)}", flush=True)
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    if proc.returncode != 0:
+      sys.exit(f"error: cell {name} failed (exit {proc.returncode}):\n{proc.stderr[-3000:]}")
+    rows.append(json.loads(proc.stdout.strip().splitlines()[-1]))
+  return rows
+
+
 def main(argv=None):
   p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
   p.add_argument("--taus", type=int, nargs="+", default=[5, 10, 20])
@@ -155,17 +172,7 @@ def main(argv=None):
     if unknown:
       sys.exit(f"error: --only {unknown[0]!r} is not a cell: cells are {', '.join(name for name, _ in cells)}")
     cells = [(name, o) for name, o in cells if name in args.only]
-  if os.path.exists(os.path.join(args.out, "summary.json")):
-    sys.exit(f"error: out={args.out!r} already holds a sweep (summary.json): pass another --out")
-  rows = []
-  for name, overrides in cells:
-    cmd = [sys.executable, os.path.abspath(__file__), "--cell", name, json.dumps(overrides + extra),
-           "--seeds", str(args.seeds), "--eval-episodes", str(args.eval_episodes), "--out", args.out]
-    print(f"[{len(rows) + 1}/{len(cells)}] {name}: {' '.join(overrides)}", flush=True)
-    proc = subprocess.run(cmd, capture_output=True, text=True)
-    if proc.returncode != 0:
-      sys.exit(f"error: cell {name} failed (exit {proc.returncode}):\n{proc.stderr[-3000:]}")
-    rows.append(json.loads(proc.stdout.strip().splitlines()[-1]))
+  rows = run_cells(cells, extra, args.seeds, args.eval_episodes, args.out)
   path = report("tau_sweep", rows, os.path.join(args.out, "summary.json"), steps=args.steps,
                 overrides=args.overrides, quick=args.quick)
   if not args.quick:

@@ -191,6 +191,23 @@ def test_cartesian_actions_move_the_hand_and_grasp():
   assert float(m["reward_lift"].min()) == 1.0
 
 
+def test_move_cost_charges_every_reward_for_the_clipped_move():
+  """move_cost: r_reacher, r_gripper and the task reward each lose move_cost * |xyz move|^2, the move
+  clipped to [-1, 1] as the env carries it out; the claw command is free; the physics is unchanged."""
+  kw = dict(action_mode="cartesian", hand_step=0.01, grip_grasp=1.5, grip_lift=3.0)  # the cartesian test's step
+  free, costly = GraspEnv(**kw), GraspEnv(**kw, move_cost=0.1)
+  state = jax.jit(jax.vmap(free.reset))(jax.random.split(jax.random.PRNGKey(6), 4))
+  action = jnp.array([[0.5, 0.0, -3.0, 1.0], [0.0, 0.0, 0.0, -1.0], [1.0, 1.0, 1.0, 0.0], [-0.2, 0.1, 0.0, 1.0]])
+  a, b = jax.jit(jax.vmap(free.step))(state, action), jax.jit(jax.vmap(costly.step))(state, action)
+  cost = 0.1 * np.sum(np.clip(np.asarray(action[:, :3]), -1, 1) ** 2, axis=1)
+  np.testing.assert_allclose(np.asarray(a.reward) - np.asarray(b.reward), cost, rtol=1e-5, atol=1e-6)
+  np.testing.assert_allclose(np.asarray(a.info["subtask_rewards"] - b.info["subtask_rewards"]),
+                             np.stack([cost, cost], 1), rtol=1e-5, atol=1e-6)
+  np.testing.assert_array_equal(a.pipeline_state.qpos, b.pipeline_state.qpos)
+  with pytest.raises(ValueError, match="env.move_cost=0.1 is invalid: must be >= 0, and 0 unless action_mode=cartesian"):
+    GraspConfig(move_cost=0.1)
+
+
 def test_near_start_puts_the_open_claw_above_the_object():
   """near_start=0.4, a start-state curriculum: 40 % of the episodes start with the hand near_height above
   the object's centre up to near_noise per coordinate (the gripper skill's pre-training starts, at

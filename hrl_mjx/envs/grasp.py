@@ -85,6 +85,10 @@ class GraspConfig:
   # analytic inverse kinematics, claw kept pointing down) + claw.
   action_mode: str = "joint"
   hand_step: float = 0.01
+  # cartesian only: r_reacher, r_gripper and the task reward each pay move_cost * |move|^2 per step
+  # (move: the x, y, z action). A push into the table, which the workspace clips to nothing, then
+  # costs something, so the worker's mean move there returns towards 0 and its noise explores upwards.
+  move_cost: float = 0.0
 
   def __post_init__(self):
     checks = [
@@ -107,6 +111,8 @@ class GraspConfig:
         ("held_height", self.held_height >= HELD_MIN_HEIGHT, f">= {HELD_MIN_HEIGHT} (metres above rest)"),
         ("action_mode", self.action_mode in ACTION_MODES, f"one of {', '.join(ACTION_MODES)}"),
         ("hand_step", self.hand_step > 0, "> 0 (metres per control step)"),
+        ("move_cost", self.move_cost >= 0 and (self.move_cost == 0 or self.action_mode == "cartesian"),
+         ">= 0, and 0 unless action_mode=cartesian"),
         ("reach_shape", self.reach_shape in REACH_SHAPES, f"one of {', '.join(REACH_SHAPES)}"),
         ("grip_close_radius", self.grip_close_radius >= 0, ">= 0 (0: eq. 16 as written)"),
         ("object_x", self.object_x[0] <= self.object_x[1], "a (low, high) pair with low <= high"),
@@ -289,6 +295,9 @@ class GraspEnv(Env):
     finite = jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel))
     data = jax.tree.map(lambda new, old: jnp.where(finite, new, old), data, data0)
     obs, metrics, subtask, reward = self._evaluate(data, info)
+    if self.config.move_cost > 0:  # the clipped action: what the env carried out
+      cost = self.config.move_cost * jnp.sum(jnp.square(action[:3]))
+      subtask, reward = subtask - cost, reward - cost
     nan = (~finite).astype(jnp.float32)
     info["subtask_rewards"] = subtask * finite
     metrics = state.metrics | metrics | {"physics_nan": nan}  # keep keys that wrappers added

@@ -1,0 +1,60 @@
+"""Issue 6's table: experiment=solve over several seeds, with and without the paper's bias, and flat PPO.
+
+    python benchmarks/solve.py --seeds 3 --out runs/solve_seeds        # GPU: each cell about 5 minutes
+    python benchmarks/solve.py --quick --out /tmp/solve_quick          # CPU smoke: tiny sizes, minutes
+
+Cells, all at the same env, budget (--steps per seed), network sizes and PPO settings:
+  solve        experiment=solve: the hierarchical trainer, tau = 10, alpha as the manager picks it
+  solve_bias   the same with section 4's bias: alpha' = max(alpha - 0.5, 0) from step 100 of 200
+  solve_flat   flat PPO on the env's task reward (no manager, no eq. 17): what the hierarchy buys
+As in tau_sweep.py, the seeds of a cell train at once in one vmapped computation, each cell in a fresh
+process, and each seed is a run folder under OUT/<cell>/<seed> (`python -m hrl_mjx.render
+run_dir=OUT/solve/0`, `python -m hrl_mjx.plots OUT/solve`), evaluated on --eval-episodes deterministic
+episodes from the paper's home starts. compile_s + train_s is a cell's training wall-clock, all its
+seeds together. The summary goes to OUT/summary.json and, unless --quick, benchmarks/results/.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+sys.path.insert(0, os.path.dirname(__file__))
+from common import report  # noqa: E402
+from tau_sweep import QUICK, run_cells  # noqa: E402
+
+CELLS = {
+    "solve": ["experiment=solve"],
+    "solve_bias": ["experiment=solve", "alpha_bias=0.5", "bias_after=100"],
+    "solve_flat": ["experiment=solve", "mode=flat", "flat_reward=task"],
+}
+
+
+def main(argv=None):
+  p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+  p.add_argument("--seeds", type=int, default=3)
+  p.add_argument("--steps", type=int, default=40_000_000, help="env steps per seed")
+  p.add_argument("--eval-episodes", type=int, default=1024)
+  p.add_argument("--only", nargs="+", choices=list(CELLS), help="run only these cells")
+  p.add_argument("--quick", action="store_true", help="tiny sizes for a CPU smoke run")
+  p.add_argument("--out", default="runs/solve_seeds")
+  p.add_argument("overrides", nargs="*", help="extra config overrides for every cell, e.g. env.held_start=0")
+  args = p.parse_args(argv)
+  if args.quick:
+    args.seeds, args.steps, args.eval_episodes = 2, 1280, 8
+  quick = QUICK + ["bias_after=20"] if args.quick else []  # the bias inside the quick 40-step episodes
+  extra = quick + args.overrides + [f"total_steps={args.steps}"]
+  cells = [(name, o) for name, o in CELLS.items() if not args.only or name in args.only]
+  rows = run_cells(cells, extra, args.seeds, args.eval_episodes, args.out)
+  for r in rows:
+    r["train_incl_compile_s"] = round(r["compile_s"] + r["train_s"], 1)
+  meta = {"steps": args.steps, "overrides": args.overrides, "eval_episodes": args.eval_episodes}
+  path = report("solve", rows, os.path.join(args.out, "summary.json"), quick=args.quick, **meta)
+  if not args.quick:
+    report("solve", rows, None, **meta)
+  return rows, path
+
+
+if __name__ == "__main__":
+  main()
