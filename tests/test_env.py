@@ -9,6 +9,7 @@ import pytest
 
 from hrl_mjx import rewards
 from hrl_mjx.envs import GraspConfig, GraspEnv, default_config
+from hrl_mjx.envs.grasp import WORKSPACE_LO
 from hrl_mjx.envs.scripted import scripted_action
 
 from conftest import BATCH
@@ -191,9 +192,10 @@ def test_cartesian_actions_move_the_hand_and_grasp():
   assert float(m["reward_lift"].min()) == 1.0
 
 
-def test_move_cost_charges_every_reward_for_the_clipped_move():
+def test_move_and_wall_costs_charge_every_reward():
   """move_cost: r_reacher, r_gripper and the task reward each lose move_cost * |xyz move|^2, the move
-  clipped to [-1, 1] as the env carries it out; the claw command is free; the physics is unchanged."""
+  clipped to [-1, 1] as the env carries it out; the claw command is free; the physics is unchanged.
+  wall_cost charges only what the workspace clips off the move."""
   kw = dict(action_mode="cartesian", hand_step=0.01, grip_grasp=1.5, grip_lift=3.0)  # the cartesian test's step
   free, costly = GraspEnv(**kw), GraspEnv(**kw, move_cost=0.1)
   state = jax.jit(jax.vmap(free.reset))(jax.random.split(jax.random.PRNGKey(6), 4))
@@ -206,6 +208,14 @@ def test_move_cost_charges_every_reward_for_the_clipped_move():
   np.testing.assert_array_equal(a.pipeline_state.qpos, b.pipeline_state.qpos)
   with pytest.raises(ValueError, match="env.move_cost=0.1 is invalid: must be >= 0, and 0 unless action_mode=cartesian"):
     GraspConfig(move_cost=0.1)
+  # wall_cost: only the part of the move that the workspace clips away, in hand steps. Env 0's target
+  # sits 2 mm above the workspace floor: of its 1 cm move down (-3, clipped to -1), 8 mm are clipped.
+  walled = GraspEnv(**kw, wall_cost=0.5)
+  target = state.info["hand_target"].at[0, 2].set(WORKSPACE_LO[2] + 0.002)
+  low = state.replace(info=state.info | {"hand_target": target})
+  a, c = jax.jit(jax.vmap(free.step))(low, action), jax.jit(jax.vmap(walled.step))(low, action)
+  np.testing.assert_allclose(np.asarray(a.reward - c.reward), [0.5 * 0.8 ** 2, 0, 0, 0], atol=1e-5)
+  np.testing.assert_allclose(np.asarray(a.info["subtask_rewards"] - c.info["subtask_rewards"])[0], [0.32, 0.32], atol=1e-5)
 
 
 def test_near_start_puts_the_open_claw_above_the_object():

@@ -89,6 +89,9 @@ class GraspConfig:
   # (move: the x, y, z action). A push into the table, which the workspace clips to nothing, then
   # costs something, so the worker's mean move there returns towards 0 and its noise explores upwards.
   move_cost: float = 0.0
+  # cartesian only: the same, but only for the part of the move that the workspace clips away (in
+  # units of hand_step): moving freely costs nothing, so the worker's exploration noise is not taxed.
+  wall_cost: float = 0.0
 
   def __post_init__(self):
     checks = [
@@ -112,6 +115,8 @@ class GraspConfig:
         ("action_mode", self.action_mode in ACTION_MODES, f"one of {', '.join(ACTION_MODES)}"),
         ("hand_step", self.hand_step > 0, "> 0 (metres per control step)"),
         ("move_cost", self.move_cost >= 0 and (self.move_cost == 0 or self.action_mode == "cartesian"),
+         ">= 0, and 0 unless action_mode=cartesian"),
+        ("wall_cost", self.wall_cost >= 0 and (self.wall_cost == 0 or self.action_mode == "cartesian"),
          ">= 0, and 0 unless action_mode=cartesian"),
         ("reach_shape", self.reach_shape in REACH_SHAPES, f"one of {', '.join(REACH_SHAPES)}"),
         ("grip_close_radius", self.grip_close_radius >= 0, ">= 0 (0: eq. 16 as written)"),
@@ -281,8 +286,8 @@ class GraspEnv(Env):
     info = dict(state.info)
     lo, hi = self._ctrl_lo, self._ctrl_hi
     if self._cartesian:  # move the hand target; the arm's joint targets follow by IK
-      target = jnp.clip(state.info["hand_target"] + self.config.hand_step * action[:3],
-                        jnp.asarray(WORKSPACE_LO), jnp.asarray(WORKSPACE_HI))
+      wanted = state.info["hand_target"] + self.config.hand_step * action[:3]
+      target = jnp.clip(wanted, jnp.asarray(WORKSPACE_LO), jnp.asarray(WORKSPACE_HI))
       info["hand_target"] = target
       arm = arm_ik(target)
     else:
@@ -295,8 +300,9 @@ class GraspEnv(Env):
     finite = jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel))
     data = jax.tree.map(lambda new, old: jnp.where(finite, new, old), data, data0)
     obs, metrics, subtask, reward = self._evaluate(data, info)
-    if self.config.move_cost > 0:  # the clipped action: what the env carried out
-      cost = self.config.move_cost * jnp.sum(jnp.square(action[:3]))
+    if self.config.move_cost > 0 or self.config.wall_cost > 0:
+      cost = (self.config.move_cost * jnp.sum(jnp.square(action[:3]))  # the move clipped to [-1, 1]
+              + self.config.wall_cost * jnp.sum(jnp.square((wanted - target) / self.config.hand_step)))
       subtask, reward = subtask - cost, reward - cost
     nan = (~finite).astype(jnp.float32)
     info["subtask_rewards"] = subtask * finite
