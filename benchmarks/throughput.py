@@ -100,9 +100,11 @@ def main(argv=None):
     if "raw" not in args.skip:
       raw = env_measure(env, n, args.tau * args.windows)
       found["raw env.step"] = {"compile_s": raw["compile_s"], "iter_s": raw["run_s"], "steps_per_s": raw["steps_per_s"]}
+      print(f"envs={n} raw env.step: {found['raw env.step']}", flush=True)
     for mode in ("hierarchical", "flat"):
       if mode not in args.skip:
         found[mode] = measure_ours(env, dataclasses.replace(cfg, mode=mode), args.iters)
+        print(f"envs={n} {mode}: {found[mode]}", flush=True)  # as measured: a run cut short keeps these
     if "brax" not in args.skip:
       found["brax ppo.train"] = measure_brax(env, cfg, args.iters)
     for name, r in found.items():
