@@ -6,6 +6,8 @@
 # - r_gripper (eq. 16) also pays for holding (grip_grasp) and lifting (grip_lift) the object, and
 #   pays for closing the claw only near the object (grip_close_radius).
 # - d(H, C) enters both sub-task rewards as tanh(10 d) - 1 (reach_shape=tanh): steep near the object.
+# - every reward pays 0.02 |xyz move|^2 (move_cost): the target is clipped at the table, so without it
+#   a gripping worker kept pressing down at no cost and never learned the upward move (benchmarks/RESULTS.md).
 # - shorter episodes (200 steps, 4 s: the scripted grasp needs 3.3 s), tau = 10, gamma 0.97.
 # - a stable worker: gradients clipped to norm 1, normalised observations clipped to +-10 and their
 #   std floored at 1 cm (radians for joints), and the Gaussian's mean kept in the action box by a tanh.
@@ -28,6 +30,7 @@ env:
   grip_lift: 4.0
   grip_close_radius: 0.03
   reach_shape: tanh
+  move_cost: 0.02          # every reward pays 0.02 |xyz move|^2: pressing into the table is no longer free
 algo:
   windows_per_iter: 2
   gamma: 0.97
