@@ -63,7 +63,8 @@ def expand_runs(paths) -> list[str]:
 
 
 def config_labels(runs: list[str]) -> list[str]:
-  """A label per run from the config keys whose values differ between the runs (e.g. 'tau=5 alpha_bias=0.5')."""
+  """A label per run from the config keys whose values differ between the runs (e.g. 'tau=5 alpha_bias=0.5');
+  the folders when no key tells them apart. Keys that only some of the configs hold are not compared."""
   from omegaconf import OmegaConf
 
   def flat(d, prefix=""):
@@ -76,8 +77,9 @@ def config_labels(runs: list[str]) -> list[str]:
   for run in runs:
     path = os.path.join(run, "config.yaml")
     cfgs.append(flat(OmegaConf.to_container(OmegaConf.load(path), resolve=True)) if os.path.isfile(path) else {})
-  keys = sorted({k for c in cfgs for k in c} - LABEL_SKIP)
-  differ = [k for k in keys if len({repr(c.get(k)) for c in cfgs}) > 1]
+  # A key that some configs lack (written before the key existed) does not tell runs apart.
+  keys = sorted(set.intersection(*(set(c) for c in cfgs)) - LABEL_SKIP) if cfgs else []
+  differ = [k for k in keys if len({repr(c[k]) for c in cfgs}) > 1]
   labels = [" ".join(f"{k}={c.get(k)}" for k in differ) for c in cfgs]
   return labels if all(labels) and len(set(labels)) == len(labels) else [os.path.normpath(r) for r in runs]
 

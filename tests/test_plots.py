@@ -97,6 +97,12 @@ def test_config_labels_name_the_keys_that_differ(tmp_path):
   assert plots.config_labels(runs) == ["tau=5", "tau=10"]  # seed and run_dir differ too but are skipped
   same = [write_run(tmp_path / f"s{i}", [float(i)] * 4, [0.5] * 4) for i in (1, 2)]
   assert plots.config_labels(same) == [os.path.normpath(r) for r in same]
+  # A config written before a key existed lacks it: that alone does not tell the runs apart.
+  newer = OmegaConf.load(os.path.join(same[1], "config.yaml"))
+  newer.env.wall_cost = 0.0
+  OmegaConf.save(newer, os.path.join(same[1], "config.yaml"))
+  assert plots.config_labels(same) == [os.path.normpath(r) for r in same]
+  assert plots.config_labels([runs[0], same[1]]) == ["tau=5", "tau=10"]
 
 
 def test_summary_table(seeds):
