@@ -26,7 +26,7 @@ grip_grasp: 0.0           # beyond the paper: + grip_grasp * grasped in r_grippe
 grip_lift: 0.0            # beyond the paper: + grip_lift * grasped * min(lift / lift_height, 1) in r_gripper
 action_mode: joint        # joint: 4 absolute joint targets + claw (the paper's arm) | cartesian: hand moves of up to hand_step per step + claw
 hand_step: 0.01           # cartesian only: metres per control step of a full action
-wall_cost: 0.0            # cartesian only, beyond the paper: the same for the part of the move that the workspace clips away (in hand_steps): free moves cost nothing
 move_cost: 0.0            # cartesian only, beyond the paper: r_reacher, r_gripper and the task reward each pay move_cost * |xyz move|^2 per step (a push into the table then costs something)
+wall_cost: 0.0            # cartesian only, beyond the paper: the same for the part of the move that the workspace clips away (in hand_steps): free moves cost nothing
 reach_shape: linear       # beyond the paper: linear (d(H, C) in eq. 15/16 as written) | tanh (tanh(reach_scale d) - 1: steep near the object, 0 far away)
 grip_close_radius: 0.0    # beyond the paper: > 0: eq. 16 claw term becomes c3 (d(FT1,FT2) - open width) within this d(H, C), 0 farther; 0: as written
