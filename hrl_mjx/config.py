@@ -16,7 +16,8 @@ MANAGER_ACTIONS = ("beta", "choice")
 WORKER_MEANS = ("linear", "tanh")
 
 
-def _is_number(x) -> bool:
+def is_number(x) -> bool:
+  """A real number as YAML gives it: an int or a float, not a bool (True is an int to Python)."""
   return isinstance(x, (int, float)) and not isinstance(x, bool)
 
 
@@ -138,8 +139,8 @@ class TrainConfig:
     if self.max_grad_norm is not None:
       need("max_grad_norm", self.max_grad_norm > 0, "> 0 or null")
     if self.obs_clip is not None:
-      need("obs_clip", _is_number(self.obs_clip) and self.obs_clip > 0, "a number > 0 or null")
-    need("obs_std_min", _is_number(self.obs_std_min) and self.obs_std_min > 0, "a number > 0")
+      need("obs_clip", is_number(self.obs_clip) and self.obs_clip > 0, "a number > 0 or null")
+    need("obs_std_min", is_number(self.obs_std_min) and self.obs_std_min > 0, "a number > 0")
 
   # --- derived sizes (never written back into the config) -----------------------------------
 

@@ -14,6 +14,7 @@ import sys
 import hydra
 from omegaconf import DictConfig, OmegaConf
 
+from hrl_mjx.config import is_number
 from hrl_mjx.train import CONFIG_DIR, UsageError, build_configs, enable_compilation_cache
 
 
@@ -36,7 +37,7 @@ def load_run(run_dir: str, checkpoint: str = "latest", near_start: float | None 
   check_run(run_dir, checkpoint)
   train_cfg, env_cfg = build_configs(OmegaConf.load(os.path.join(run_dir, "config.yaml")))
   if near_start is not None:
-    if isinstance(near_start, bool) or not isinstance(near_start, (int, float)) or not 0.0 <= near_start <= 1.0:
+    if not is_number(near_start) or not 0.0 <= near_start <= 1.0:
       raise UsageError(f"near_start={near_start!r} is invalid: must be in [0, 1] or null (as in training)")
     env_cfg = dataclasses.replace(env_cfg, near_start=float(near_start), held_start=0.0)
 

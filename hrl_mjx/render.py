@@ -16,6 +16,7 @@ import warnings
 import hydra
 from omegaconf import DictConfig, OmegaConf
 
+from hrl_mjx.config import is_number
 from hrl_mjx.evaluate import check_run, load_run
 from hrl_mjx.train import CONFIG_DIR, UsageError, enable_compilation_cache
 
@@ -49,7 +50,7 @@ def check_args(run_dir: str, episodes: int, seed: int, checkpoint: str, fps: flo
     positive_int(key, value, MAX_SIZE)
     if value % 2:  # H.264 with yuv420p needs even sizes
       raise UsageError(f"{key}={value!r} is invalid: must be an even integer in [2, {MAX_SIZE}]")
-  if isinstance(fps, bool) or not isinstance(fps, (int, float)) or not 0 < fps <= 1000:
+  if not is_number(fps) or not 0 < fps <= 1000:
     raise UsageError(f"fps={fps!r} is invalid: must be a number in (0, 1000]")
   if out is not None and os.path.exists(out) and not os.path.isdir(out):
     raise UsageError(f"out={out!r} is invalid: it is a file, must be a folder (or not exist yet)")
