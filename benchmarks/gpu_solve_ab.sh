@@ -5,7 +5,7 @@
 # Sharing the card slows each run: alone, `timeout -s TERM 290 python3 -m hrl_mjx.train experiment=solve ...`
 # is issue 6's 5-minute run.
 set -u
-export XLA_PYTHON_CLIENT_MEM_FRACTION=0.3
+export XLA_PYTHON_CLIENT_MEM_FRACTION=${XLA_PYTHON_CLIENT_MEM_FRACTION:-0.3}  # a share of the card each; override to leave room for more
 run() {  # name, overrides...
   name=$1; shift
   ( timeout -s TERM 290 python3 -m hrl_mjx.train experiment=solve total_steps=1000000000 log_every=10 \
