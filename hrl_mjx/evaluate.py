@@ -1,7 +1,8 @@
 """`python -m hrl_mjx.evaluate run_dir=RUN_DIR episodes=N`: deterministic episodes from a checkpoint.
 
 Prints reach, grasp and lift success rates and writes RUN_DIR/eval/alpha_trace.csv
-(episode,t,alpha: one row per env step) and RUN_DIR/eval/summary.json.
+(episode,t,alpha: one row per env step) and RUN_DIR/eval/summary.json. `sample=true` draws the
+actions from the policies instead of taking their means (as training does) and writes RUN_DIR/eval_sampled/.
 """
 
 from __future__ import annotations
@@ -73,11 +74,11 @@ def summarize(wb) -> dict:
   }
 
 
-def write_eval(run_dir: str, summary: dict, alpha) -> None:
-  """RUN_DIR/eval/summary.json and alpha_trace.csv (episode,t,alpha) from alpha [T, episodes]."""
+def write_eval(run_dir: str, summary: dict, alpha, folder: str = "eval") -> None:
+  """RUN_DIR/<folder>/summary.json and alpha_trace.csv (episode,t,alpha) from alpha [T, episodes]."""
   import numpy as np
 
-  out = os.path.join(run_dir, "eval")
+  out = os.path.join(run_dir, folder)
   os.makedirs(out, exist_ok=True)
   steps, episodes = alpha.shape
   ep, t = np.meshgrid(np.arange(episodes), np.arange(steps), indexing="ij")
@@ -88,37 +89,43 @@ def write_eval(run_dir: str, summary: dict, alpha) -> None:
 
 
 def evaluate(run_dir: str, episodes: int = 16, seed: int = 12345, checkpoint: str = "latest",
-             near_start: float | None = 0.0) -> dict:
+             near_start: float | None = 0.0, sample: bool = False) -> dict:
   """Run `episodes` deterministic episodes of the run's policy; returns (and writes) the summary.
-  near_start: see load_run (default: every episode from the paper's home start)."""
+  near_start: see load_run (default: every episode from the paper's home start).
+  sample=True draws the actions from the policies instead (as in training) and writes RUN_DIR/eval_sampled/."""
   if not isinstance(episodes, int) or episodes <= 0:
     raise UsageError(f"episodes={episodes!r} is invalid: must be an integer > 0")
+  if not isinstance(sample, bool):
+    raise UsageError(f"sample={sample!r} is invalid: must be true or false")
   check_run(run_dir, checkpoint)
 
   import jax
   import numpy as np
 
   trainer, state, step = load_run(run_dir, checkpoint, near_start)
-  wb, _ = jax.jit(trainer.evaluate, static_argnums=2)(state, jax.random.PRNGKey(seed), episodes)
+  run = jax.jit(trainer.evaluate, static_argnums=(2, 3, 4))
+  wb, _ = run(state, jax.random.PRNGKey(seed), episodes, False, sample)
   summary = {"run_dir": os.path.abspath(run_dir), "checkpoint": checkpoint, "step": int(step),
-             "near_start": trainer.env.config.near_start, "held_start": trainer.env.config.held_start}
+             "near_start": trainer.env.config.near_start, "held_start": trainer.env.config.held_start,
+             "sampled": sample}
   summary |= summarize(jax.device_get(wb))
-  write_eval(run_dir, summary, np.asarray(wb.alpha))
+  write_eval(run_dir, summary, np.asarray(wb.alpha), "eval_sampled" if sample else "eval")
   return summary
 
 
 @hydra.main(config_path=CONFIG_DIR, config_name="evaluate", version_base=None)
 def main(cfg: DictConfig) -> None:
   try:
-    s = evaluate(cfg.run_dir, cfg.episodes, cfg.seed, cfg.checkpoint, cfg.near_start)
+    s = evaluate(cfg.run_dir, cfg.episodes, cfg.seed, cfg.checkpoint, cfg.near_start, cfg.sample)
   except UsageError as e:
     print(f"error: {e}", file=sys.stderr)
     sys.exit(2)
-  print(f"{s['episodes']} deterministic episodes of {s['run_dir']} (step {s['step']}):")
+  kind = "sampled" if s["sampled"] else "deterministic"
+  print(f"{s['episodes']} {kind} episodes of {s['run_dir']} (step {s['step']}):")
   print(f"  reached {s['reached_rate']:.1%}  grasped {s['grasped_rate']:.1%}  lifted {s['lifted_rate']:.1%}"
         f"  success (held at the end) {s['success_rate']:.1%}")
   print(f"  episode return {s['episode_return']:.2f}  alpha start {s['alpha_start']:.2f} end {s['alpha_end']:.2f}")
-  print(f"wrote {os.path.join(s['run_dir'], 'eval', 'alpha_trace.csv')} and summary.json")
+  print(f"wrote {os.path.join(s['run_dir'], 'eval_sampled' if s['sampled'] else 'eval', 'alpha_trace.csv')} and summary.json")
 
 
 if __name__ == "__main__":

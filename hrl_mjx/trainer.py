@@ -201,8 +201,10 @@ def make_trainer(env: Env, cfg: TrainConfig, shard_minibatches: Callable | None 
                      runner=runner, key=key, iteration=ts.iteration + 1)  # the bias fields carry over
     return new, metrics
 
-  def evaluate(ts: TrainState, key, num_envs: int, physics: bool = False):
+  def evaluate(ts: TrainState, key, num_envs: int, physics: bool = False, sample: bool = False):
     """Deterministic episodes (policy means) from fresh resets: [episode_length, num_envs] batch.
+
+    sample=True draws both levels' actions from their distributions instead, as training does.
 
     physics=True also returns the physics trajectory, info["qpos"] and info["qvel"] of the state
     each step reached, for rendering (hrl_mjx.render); training never records it.
@@ -211,7 +213,7 @@ def make_trainer(env: Env, cfg: TrainConfig, shard_minibatches: Callable | None 
     erollout = make_rollout(env, ecfg, worker, manager)
     runner = init_runner(env, ecfg, key)
     _, wb, mb = erollout(ts.worker_params, ts.manager_params, ts.normalizer, runner, key,
-                         deterministic=True, windows=cfg.episode_length // cfg.tau, record_physics=physics,
+                         deterministic=not sample, windows=cfg.episode_length // cfg.tau, record_physics=physics,
                          bias=(ts.alpha_bias, ts.bias_after))
     return wb, mb
 

@@ -45,6 +45,28 @@ def test_evaluate_writes_alpha_trace_and_summary(trained):
   assert summary["near_start"] == 0.0  # the paper's home starts
 
 
+def test_evaluate_can_sample_the_actions_as_training_does(trained, tmp_path):
+  """sample=True draws the actions, so alpha is not the deterministic alpha (the manager's Beta mean),
+  and it writes eval_sampled/ beside an untouched eval/; a non-bool is refused before anything runs."""
+  import shutil
+
+  from hrl_mjx.evaluate import evaluate
+
+  run = str(tmp_path / "run")
+  shutil.copytree(trained, run, ignore=shutil.ignore_patterns("eval*"))
+  mean = evaluate(run, 3)
+  before = open(os.path.join(run, "eval", "summary.json")).read()
+  drawn = evaluate(run, 3, sample=True)
+  assert (mean["sampled"], drawn["sampled"]) == (False, True)
+  assert open(os.path.join(run, "eval", "summary.json")).read() == before
+  a_mean, a_drawn = (np.loadtxt(os.path.join(run, d, "alpha_trace.csv"), delimiter=",", skiprows=1)[:, 2].reshape(3, 50)
+                     for d in ("eval", "eval_sampled"))
+  np.testing.assert_array_equal(a_drawn[:, :10], a_drawn[:, :1].repeat(10, 1))  # still one alpha per window
+  assert np.abs(a_drawn - a_mean).max() > 1e-3
+  with pytest.raises(UsageError, match="sample="):
+    evaluate(run, 3, sample="yes")
+
+
 def test_resume_continues_from_latest(trained):
   cli("hrl_mjx.train", f"resume={trained}", f"total_steps={(ITERS + 2) * STEPS_PER_ITER}")
   rows = read_csv(os.path.join(trained, "metrics.csv"))
