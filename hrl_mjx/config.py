@@ -21,6 +21,11 @@ def is_number(x) -> bool:
   return isinstance(x, (int, float)) and not isinstance(x, bool)
 
 
+def is_int(x) -> bool:
+  """An integer as YAML gives it: an int, not a bool."""
+  return isinstance(x, int) and not isinstance(x, bool)
+
+
 class ConfigError(ValueError):
   """A config value that is out of range; the message names the key and what is allowed."""
 
@@ -98,8 +103,7 @@ class TrainConfig:
 
     for key in ("tau", "envs", "seed", "total_steps", "windows_per_iter", "epochs", "num_minibatches",
                 "episode_length", "bias_after", "log_every", "checkpoint_every"):
-      need(key, isinstance(getattr(self, key), int) and not isinstance(getattr(self, key), bool),
-           "an integer")
+      need(key, is_int(getattr(self, key)), "an integer")
     need("tau", self.tau > 0, "an integer > 0")
     need("envs", self.envs > 0, "an integer > 0")
     need("total_steps", self.total_steps >= 0, "an integer >= 0")
@@ -188,9 +192,6 @@ class LaunchConfig:
     def need(key, ok, allowed):
       if not ok:
         raise ConfigError(f"{key}={getattr(self, key.rsplit('.', 1)[-1])!r} is invalid: must be {allowed}")
-
-    def is_int(x):
-      return isinstance(x, int) and not isinstance(x, bool)
 
     need("devices", self.devices is None or (is_int(self.devices) and self.devices > 0), "null or an integer > 0")
     need("distributed.num_processes", is_int(self.num_processes) and self.num_processes > 0, "an integer > 0")

@@ -15,7 +15,7 @@ import sys
 import hydra
 from omegaconf import DictConfig, OmegaConf
 
-from hrl_mjx.config import is_number
+from hrl_mjx.config import is_int, is_number
 from hrl_mjx.train import CONFIG_DIR, UsageError, build_configs, enable_compilation_cache
 
 
@@ -93,7 +93,7 @@ def evaluate(run_dir: str, episodes: int = 16, seed: int = 12345, checkpoint: st
   """Run `episodes` deterministic episodes of the run's policy; returns (and writes) the summary.
   near_start: see load_run (default: every episode from the paper's home start).
   sample=True draws the actions from the policies instead (as in training) and writes RUN_DIR/eval_sampled/."""
-  if not isinstance(episodes, int) or episodes <= 0:
+  if not is_int(episodes) or episodes <= 0:
     raise UsageError(f"episodes={episodes!r} is invalid: must be an integer > 0")
   if not isinstance(sample, bool):
     raise UsageError(f"sample={sample!r} is invalid: must be true or false")

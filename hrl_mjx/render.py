@@ -16,7 +16,7 @@ import warnings
 import hydra
 from omegaconf import DictConfig, OmegaConf
 
-from hrl_mjx.config import is_number
+from hrl_mjx.config import is_int, is_number
 from hrl_mjx.evaluate import check_run, load_run
 from hrl_mjx.train import CONFIG_DIR, UsageError, enable_compilation_cache
 
@@ -38,13 +38,13 @@ def check_args(run_dir: str, episodes: int, seed: int, checkpoint: str, fps: flo
                camera: str, strip_frames: int, out: str | None) -> None:
   """UsageError naming the first bad argument; reads only the run folder's listing and the scene file."""
   def positive_int(key, value, top=None):
-    if not isinstance(value, int) or isinstance(value, bool) or value <= 0 or (top and value > top):
+    if not is_int(value) or value <= 0 or (top and value > top):
       raise UsageError(f"{key}={value!r} is invalid: must be an integer in [1, {top}]" if top else
                        f"{key}={value!r} is invalid: must be an integer > 0")
 
   positive_int("episodes", episodes)
   positive_int("strip_frames", strip_frames)
-  if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+  if not is_int(seed) or seed < 0:
     raise UsageError(f"seed={seed!r} is invalid: must be an integer >= 0")
   for key, value in (("width", width), ("height", height)):
     positive_int(key, value, MAX_SIZE)
