@@ -190,12 +190,21 @@ def render(run_dir: str, episodes: int = 2, seed: int = 12345, checkpoint: str =
   enable_compilation_cache()
 
   import mujoco
-  from PIL import Image
 
   # An OpenGL failure shows now, before minutes of compiling.
   _renderer(mujoco.MjModel.from_xml_path(SCENE), width, height)[1].close()
   env, qpos, qvel, alpha, step = trajectory(run_dir, episodes, seed, checkpoint)
-  length = qpos.shape[0]
+  return write_media(env.mj_model, qpos, qvel, alpha, out, fps, width, height, camera, strip_frames) | {"step": step}
+
+
+def write_media(model, qpos, qvel, alpha, out: str, fps: float = 50, width: int = 320, height: int = 240,
+                camera: str = "front", strip_frames: int = 8) -> dict:
+  """OUT/filmstrip.png (one row per episode) and OUT/episodes.mp4 (or .gif) of recorded episodes:
+  qpos [T, E, nq], qvel [T, E, nv] and alpha [T, E], as `trajectory` returns them (or as saved from a
+  machine without a display); returns {"filmstrip", "video", "frames", "episode_length"}."""
+  from PIL import Image
+
+  length, episodes = qpos.shape[:2]
   font = _font(height)
   picks = strip_indices(length, strip_frames)
   strip = Image.new("RGB", (len(picks) * width, episodes * height))
@@ -203,7 +212,7 @@ def render(run_dir: str, episodes: int = 2, seed: int = 12345, checkpoint: str =
   video = _VideoWriter(out, fps)
   try:
     for e in range(episodes):
-      for t, frame in enumerate(frames(env.mj_model, qpos[:, e], qvel[:, e], width, height, camera)):
+      for t, frame in enumerate(frames(model, qpos[:, e], qvel[:, e], width, height, camera)):
         video.append(annotate(frame, f"episode {e}  t={t}  alpha={alpha[t, e]:.2f}", font))
         if t in picks:
           strip.paste(Image.fromarray(annotate(frame, f"t={t} alpha={alpha[t, e]:.2f}", font)),
@@ -212,8 +221,7 @@ def render(run_dir: str, episodes: int = 2, seed: int = 12345, checkpoint: str =
     video.close()
   filmstrip = os.path.join(out, "filmstrip.png")
   strip.save(filmstrip)
-  return {"filmstrip": filmstrip, "video": video.path, "frames": episodes * length, "episode_length": length,
-          "step": step}
+  return {"filmstrip": filmstrip, "video": video.path, "frames": episodes * length, "episode_length": length}
 
 
 def prevalidate(argv: list[str]) -> None:
