@@ -41,6 +41,7 @@ class TrainConfig:
   bias_after: int = 100  # N of section 4, counted in env steps
   lr: float = 3e-4  # worker learning rate
   manager_lr: float = 3e-4
+  lr_schedule: str = "constant"  # constant | linear: both levels' lr falls linearly to 0 over total_steps (CleanRL's anneal_lr)
   windows_per_iter: int = 4  # manager decisions per env per iteration (rollout = this * tau steps)
   gamma: float = 0.99  # worker discount
   manager_gamma: float | None = None  # manager discount per decision; None: gamma ** tau
@@ -128,6 +129,7 @@ class TrainConfig:
     need("alpha_bias", 0.0 <= self.alpha_bias <= 1.0, "in [0, 1]")
     need("flat_alpha", 0.0 <= self.flat_alpha <= 1.0, "in [0, 1]")
     need("lr", self.lr > 0, "> 0")
+    need("lr_schedule", self.lr_schedule in SCHEDULES, f"one of {', '.join(SCHEDULES)}")
     need("manager_lr", self.manager_lr > 0, "> 0")
     need("gamma", 0.0 <= self.gamma <= 1.0, "in [0, 1]")
     if self.manager_gamma is not None:

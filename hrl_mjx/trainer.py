@@ -58,10 +58,13 @@ class Trainer:
 def _optimizer(cfg: TrainConfig, lr: float):
   # The learning rate lives in the optimiser state rather than in the compiled program, so runs that
   # differ only in lr share one compilation (and a sweep can vmap over it).
-  adam = optax.inject_hyperparams(optax.adam)(learning_rate=lr)
-  if cfg.max_grad_norm is None:
-    return adam
-  return optax.chain(optax.clip_by_global_norm(cfg.max_grad_norm), adam)
+  parts = [optax.inject_hyperparams(optax.adam)(learning_rate=lr)]
+  if cfg.max_grad_norm is not None:
+    parts.insert(0, optax.clip_by_global_norm(cfg.max_grad_norm))
+  if cfg.lr_schedule == "linear":  # scale each update by 1 - (updates so far) / (updates of the whole run)
+    updates = cfg.num_iterations * cfg.epochs * cfg.num_minibatches
+    parts.append(optax.scale_by_schedule(optax.linear_schedule(1.0, 0.0, updates)))
+  return parts[0] if len(parts) == 1 else optax.chain(*parts)
 
 
 def _ppo_update(level: networks.Level, tx, cfg: TrainConfig, ent_coef: float, params, opt_state, batch: dict, key,

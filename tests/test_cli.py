@@ -91,7 +91,8 @@ def test_multirun_one_folder_per_job_and_seeds_differ(trained, tmp_path):
                                       ("algo.num_minibatches=3", "num_minibatches"), ("envs=0", "envs"),
                                       ("algo.obs_clip=0", "obs_clip"), ("algo.obs_clip=true", "obs_clip"),
                                       ("algo.obs_std_min=-1", "obs_std_min"), ("algo.obs_std_min=null", "obs_std_min"),
-                                      ("algo.worker_mean=sigmoid", "worker_mean")])
+                                      ("algo.worker_mean=sigmoid", "worker_mean"), ("algo.lr_schedule=cosine", "lr_schedule"),
+                                      ("env.solver=pgs", "env.solver"), ("env.solver_iterations=0", "env.solver_iterations")])
 def test_bad_values_name_the_key(arg, key):
   with pytest.raises(UsageError, match=key):
     build_configs(compose([arg]))

@@ -108,3 +108,27 @@ def test_worker_mean_bound(bound):
   mean, _ = worker.dist(params, 10.0 * jax.random.normal(jax.random.PRNGKey(1), (256, 3)))
   peak = float(jnp.abs(mean).max())
   assert peak <= 1.0 if bound == "tanh" else peak > 1.0
+
+
+@pytest.mark.parametrize("schedule", ["constant", "linear"])
+def test_lr_schedule_scales_each_update(schedule):
+  """algo.lr_schedule=linear: update k of U (U = iterations * epochs * minibatches) is the constant
+  schedule's update times 1 - k / U, so the last ones are close to 0; constant leaves them alone."""
+  import jax
+
+  from hrl_mjx.config import TrainConfig
+  from hrl_mjx.trainer import _optimizer
+
+  cfg = TrainConfig(tau=5, envs=4, episode_length=20, windows_per_iter=2, num_minibatches=2, epochs=3,
+                    total_steps=4 * 10 * 5, max_grad_norm=1.0, lr_schedule=schedule)
+  updates = cfg.num_iterations * cfg.epochs * cfg.num_minibatches
+  assert updates == 5 * 3 * 2
+  tx, params = _optimizer(cfg, 0.1), {"w": jnp.zeros(3)}
+  state, grad, steps = tx.init(params), {"w": jnp.array([0.5, -2.0, 3.0])}, []
+  for _ in range(updates):
+    u, state = jax.jit(tx.update)(grad, state, params)
+    steps.append(np.asarray(u["w"]))
+  steps = np.stack(steps)
+  scale = 1.0 - np.arange(updates) / updates if schedule == "linear" else np.ones(updates)
+  # A constant gradient: Adam's step is -lr * sign(g) (to its epsilon), whatever the clipping.
+  np.testing.assert_allclose(steps, -0.1 * np.sign(grad["w"]) * scale[:, None], rtol=1e-4, atol=1e-7)

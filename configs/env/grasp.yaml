@@ -2,6 +2,9 @@
 episode_length: 500       # control steps per episode (paper: 500)
 ctrl_dt: 0.02             # seconds per control step
 sim_dt: 0.005             # MuJoCo timestep (ctrl_dt / sim_dt substeps per control step)
+solver: newton            # constraint solver: newton | cg (replaces arm_claw.xml's <option>; speed levers: benchmarks/levers.py)
+solver_iterations: 5      # at most this many solver iterations per physics step
+ls_iterations: 8          # at most this many line-search iterations per solver iteration
 object_x: [0.25, 0.42]    # object centre region (metres from the arm base)
 object_y: [-0.15, 0.15]
 object_yaw_noise: 0.0     # random yaw (radians) on top of the box facing the arm base

@@ -14,6 +14,7 @@ from brax.envs.base import Env, State
 from mujoco import mjx
 
 from hrl_mjx import rewards
+from hrl_mjx.config import is_int
 
 ASSET = os.path.join(os.path.dirname(__file__), "assets", "arm_claw.xml")
 
@@ -26,6 +27,7 @@ NUM_ARM_JOINTS = 4
 FINGER_OPEN = 0.04
 ACTION_MODES = ("joint", "cartesian")
 REACH_SHAPES = ("linear", "tanh")
+SOLVERS = {"newton": mujoco.mjtSolver.mjSOL_NEWTON, "cg": mujoco.mjtSolver.mjSOL_CG}
 # Box the cartesian hand target is kept in (metres, arm base frame): above the table, within reach.
 WORKSPACE_LO = (0.08, -0.35, 0.005)
 WORKSPACE_HI = (0.50, 0.35, 0.30)
@@ -39,6 +41,10 @@ class GraspConfig:
   episode_length: int = 500  # control steps per episode (paper: 500)
   ctrl_dt: float = 0.02  # seconds per control step (policy rate 50 Hz)
   sim_dt: float = 0.005  # MuJoCo timestep; ctrl_dt / sim_dt substeps per control step
+  # The constraint solver (these replace arm_claw.xml's <option>): speed levers, benchmarks/levers.py.
+  solver: str = "newton"  # newton | cg
+  solver_iterations: int = 5  # at most this many solver iterations per physics step
+  ls_iterations: int = 8  # at most this many line-search iterations per solver iteration
   object_x: tuple[float, float] = (0.25, 0.42)  # object centre region, metres from the arm base
   object_y: tuple[float, float] = (-0.15, 0.15)
   object_yaw_noise: float = 0.0  # radians of random yaw on top of facing the arm base
@@ -112,6 +118,9 @@ class GraspConfig:
         ("held_start", 0.0 <= self.held_start <= 1.0 - self.near_start,
          f"in [0, 1 - near_start] = [0, {1.0 - self.near_start:g}] (the share of episodes starting held)"),
         ("held_height", self.held_height >= HELD_MIN_HEIGHT, f">= {HELD_MIN_HEIGHT} (metres above rest)"),
+        ("solver", self.solver in SOLVERS, f"one of {', '.join(SOLVERS)}"),
+        ("solver_iterations", is_int(self.solver_iterations) and self.solver_iterations > 0, "an integer > 0"),
+        ("ls_iterations", is_int(self.ls_iterations) and self.ls_iterations > 0, "an integer > 0"),
         ("action_mode", self.action_mode in ACTION_MODES, f"one of {', '.join(ACTION_MODES)}"),
         ("hand_step", self.hand_step > 0, "> 0 (metres per control step)"),
         ("move_cost", self.move_cost >= 0 and (self.move_cost == 0 or self.action_mode == "cartesian"),
@@ -183,6 +192,9 @@ class GraspEnv(Env):
     self.config = dataclasses.replace(config, **overrides) if overrides else config
     spec = mujoco.MjSpec.from_file(ASSET)
     spec.option.timestep = self.config.sim_dt
+    spec.option.solver = SOLVERS[self.config.solver]
+    spec.option.iterations = self.config.solver_iterations
+    spec.option.ls_iterations = self.config.ls_iterations
     self.mj_model = spec.compile()
     self.mjx_model = mjx.put_model(self.mj_model)
     m = self.mj_model

@@ -1,0 +1,75 @@
+"""Scene levers of issue 5, one at a time: raw GraspEnv.step steps/s of each solver setting, and
+whether the scripted grasp still lifts the box with it.
+
+    python benchmarks/levers.py --envs 64                # CPU: ratios only
+    python benchmarks/levers.py --envs 4096              # GPU
+
+Each variant is a set of env keys (GraspConfig), so a lever that pays can be switched on from the CLI
+(`env.solver_iterations=3`). Steps/s is `env_throughput.measure` (random actions, scan of --steps
+control steps), measured in this one process, so the `/ base` column compares like with like. `grasp`
+is the share of --grasp-envs envs in which the scripted grasp (hrl_mjx.envs.scripted) ends with the box
+lifted and held (`success`) after 200 control steps: a lever that breaks the physics shows there.
+"""
+
+import argparse
+import os
+import sys
+
+import jax
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(__file__))
+from common import report  # noqa: E402
+from env_throughput import measure  # noqa: E402
+
+from hrl_mjx.envs import GraspEnv  # noqa: E402
+from hrl_mjx.envs.scripted import scripted_action  # noqa: E402
+
+VARIANTS = {
+    "base": {},
+    "iters3_ls4": {"solver_iterations": 3, "ls_iterations": 4},
+    "iters1_ls1": {"solver_iterations": 1, "ls_iterations": 1},
+    "cg": {"solver": "cg"},
+    "dt10ms": {"sim_dt": 0.01},  # 2 physics steps per 20 ms control step instead of 4
+    "dt10ms_iters3_ls4": {"sim_dt": 0.01, "solver_iterations": 3, "ls_iterations": 4},
+}
+
+
+def scripted_success(env: GraspEnv, num_envs: int, steps: int = 200) -> float:
+  """Share of envs where the scripted grasp ends with the object lifted and held."""
+  policy = jax.vmap(lambda s: scripted_action(env, s))
+
+  @jax.jit
+  def run(key):
+    state = jax.vmap(env.reset)(jax.random.split(key, num_envs))
+    state = jax.lax.fori_loop(0, steps, lambda _, s: jax.vmap(env.step)(s, policy(s)), state)
+    return state.metrics["success"].mean()
+
+  return float(run(jax.random.PRNGKey(7)))
+
+
+def main(argv=None):
+  p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+  p.add_argument("--envs", type=int, default=64)
+  p.add_argument("--steps", type=int, default=100, help="scan length (control steps) of the timed rollout")
+  p.add_argument("--grasp-envs", type=int, default=16)
+  p.add_argument("--only", nargs="+", choices=list(VARIANTS), help="run only these variants")
+  p.add_argument("--out", default=None, help="JSON path (default benchmarks/results/levers_<platform>.json)")
+  args = p.parse_args(argv)
+  rows = []
+  for name in args.only or VARIANTS:
+    env = GraspEnv(**VARIANTS[name])
+    row = {"variant": name, **measure(env, args.envs, args.steps)}
+    row["grasp"] = round(scripted_success(env, args.grasp_envs), 3)
+    if rows and rows[0]["variant"] == "base":
+      row["/ base"] = round(row["steps_per_s"] / rows[0]["steps_per_s"], 2)
+    else:
+      row["/ base"] = 1.0 if name == "base" else float("nan")
+    rows.append(row)
+    print(row, flush=True)
+  report("levers", rows, args.out, variants={k: VARIANTS[k] for k in args.only or VARIANTS})
+  return rows
+
+
+if __name__ == "__main__":
+  main()
