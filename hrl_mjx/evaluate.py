@@ -2,7 +2,8 @@
 
 Prints reach, grasp and lift success rates and writes RUN_DIR/eval/alpha_trace.csv
 (episode,t,alpha: one row per env step) and RUN_DIR/eval/summary.json. `sample=true` draws the
-actions from the policies instead of taking their means (as training does) and writes RUN_DIR/eval_sampled/.
+actions from the policies instead of taking their means (as training does); `checkpoint=best` evaluates
+the best checkpoint. Each kind has its own folder: eval/, eval_sampled/, eval_best/, eval_best_sampled/.
 """
 
 from __future__ import annotations
@@ -74,6 +75,11 @@ def summarize(wb) -> dict:
   }
 
 
+def eval_folder(checkpoint: str = "latest", sample: bool = False) -> str:
+  """The folder of RUN_DIR an evaluation writes: eval, eval_sampled, eval_best or eval_best_sampled."""
+  return "eval" + ("_best" if checkpoint == "best" else "") + ("_sampled" if sample else "")
+
+
 def write_eval(run_dir: str, summary: dict, alpha, folder: str = "eval") -> None:
   """RUN_DIR/<folder>/summary.json and alpha_trace.csv (episode,t,alpha) from alpha [T, episodes]."""
   import numpy as np
@@ -92,7 +98,7 @@ def evaluate(run_dir: str, episodes: int = 16, seed: int = 12345, checkpoint: st
              near_start: float | None = 0.0, sample: bool = False) -> dict:
   """Run `episodes` deterministic episodes of the run's policy; returns (and writes) the summary.
   near_start: see load_run (default: every episode from the paper's home start).
-  sample=True draws the actions from the policies instead (as in training) and writes RUN_DIR/eval_sampled/."""
+  sample=True draws the actions from the policies instead (as in training). Writes RUN_DIR/<eval_folder>/."""
   if not is_int(episodes) or episodes <= 0:
     raise UsageError(f"episodes={episodes!r} is invalid: must be an integer > 0")
   if not isinstance(sample, bool):
@@ -109,7 +115,7 @@ def evaluate(run_dir: str, episodes: int = 16, seed: int = 12345, checkpoint: st
              "near_start": trainer.env.config.near_start, "held_start": trainer.env.config.held_start,
              "sampled": sample}
   summary |= summarize(jax.device_get(wb))
-  write_eval(run_dir, summary, np.asarray(wb.alpha), "eval_sampled" if sample else "eval")
+  write_eval(run_dir, summary, np.asarray(wb.alpha), eval_folder(checkpoint, sample))
   return summary
 
 
@@ -125,7 +131,7 @@ def main(cfg: DictConfig) -> None:
   print(f"  reached {s['reached_rate']:.1%}  grasped {s['grasped_rate']:.1%}  lifted {s['lifted_rate']:.1%}"
         f"  success (held at the end) {s['success_rate']:.1%}")
   print(f"  episode return {s['episode_return']:.2f}  alpha start {s['alpha_start']:.2f} end {s['alpha_end']:.2f}")
-  print(f"wrote {os.path.join(s['run_dir'], 'eval_sampled' if s['sampled'] else 'eval', 'alpha_trace.csv')} and summary.json")
+  print(f"wrote {os.path.join(s['run_dir'], eval_folder(s['checkpoint'], s['sampled']), 'alpha_trace.csv')} and summary.json")
 
 
 if __name__ == "__main__":

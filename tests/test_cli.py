@@ -47,7 +47,8 @@ def test_evaluate_writes_alpha_trace_and_summary(trained):
 
 def test_evaluate_can_sample_the_actions_as_training_does(trained, tmp_path):
   """sample=True draws the actions, so alpha is not the deterministic alpha (the manager's Beta mean),
-  and it writes eval_sampled/ beside an untouched eval/; a non-bool is refused before anything runs."""
+  and it writes eval_sampled/ beside an untouched eval/ (checkpoint=best: eval_best/); a non-bool is
+  refused before anything runs."""
   import shutil
 
   from hrl_mjx.evaluate import evaluate
@@ -63,6 +64,9 @@ def test_evaluate_can_sample_the_actions_as_training_does(trained, tmp_path):
                      for d in ("eval", "eval_sampled"))
   np.testing.assert_array_equal(a_drawn[:, :10], a_drawn[:, :1].repeat(10, 1))  # still one alpha per window
   assert np.abs(a_drawn - a_mean).max() > 1e-3
+  best = evaluate(run, 3, checkpoint="best")
+  assert json.load(open(os.path.join(run, "eval_best", "summary.json")))["checkpoint"] == "best" == best["checkpoint"]
+  assert open(os.path.join(run, "eval", "summary.json")).read() == before
   with pytest.raises(UsageError, match="sample="):
     evaluate(run, 3, sample="yes")
 
