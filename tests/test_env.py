@@ -277,7 +277,8 @@ def test_held_start_puts_the_object_between_the_closed_pads():
                                         ("sim_dt", 0.03), ("min_start_dist", 5.0), ("action_mode", "torque"),
                                         ("hand_step", 0.0), ("grip_lift", -1.0),
                                         ("near_start", 1.5), ("near_noise", -0.01), ("held_start", 1.5),
-                                        ("held_height", 0.005)])
+                                        ("held_height", 0.005), ("solver", "pgs"), ("solver_iterations", 0),
+                                        ("ls_iterations", 2.5)])
 def test_config_refuses_bad_values(key, value):
   with pytest.raises(ValueError, match=f"env.{key}"):
     dataclasses.replace(GraspConfig(), **{key: value})
@@ -286,3 +287,12 @@ def test_config_refuses_bad_values(key, value):
 def test_near_and_held_starts_must_share_one_episode_budget():
   with pytest.raises(ValueError, match=r"env.held_start=0.5 is invalid: must be in \[0, 1 - near_start\] = \[0, 0.4\]"):
     GraspConfig(near_start=0.6, held_start=0.5)
+
+
+def test_solver_keys_reach_the_mjx_model():
+  """env.solver / solver_iterations / ls_iterations replace the scene file's <option> (defaults: its values)."""
+  import mujoco
+
+  default, fast = GraspEnv().mjx_model.opt, GraspEnv(solver="cg", solver_iterations=2, ls_iterations=3).mjx_model.opt
+  assert (default.solver, default.iterations, default.ls_iterations) == (mujoco.mjtSolver.mjSOL_NEWTON, 5, 8)
+  assert (fast.solver, fast.iterations, fast.ls_iterations) == (mujoco.mjtSolver.mjSOL_CG, 2, 3)
