@@ -29,3 +29,22 @@ def default_mujoco_gl(environ=os.environ, platform: str = sys.platform, find_lib
 # MuJoCo reads MUJOCO_GL once, when it is first imported (by hrl_mjx.envs): choose before that.
 if (_gl := default_mujoco_gl()) is not None:
   os.environ["MUJOCO_GL"] = _gl
+
+
+# On CPU, XLA could hang for good at a few hundred envs and more (2-core machine, jax 0.10): two of
+# jaxlib's batched LAPACK Cholesky kernels (MJX's Newton solver) each waited on the intra-op thread
+# pool for work that only the pool's other, equally blocked thread could run. With XLA's
+# concurrency-optimised scheduler off it did not happen (benchmarks/RESULTS.md). The GPU backend
+# ignores xla_cpu_ flags; a value the user sets in XLA_FLAGS is kept.
+CPU_SCHEDULER_FLAG = "--xla_cpu_enable_concurrency_optimized_scheduler=false"
+
+
+def with_cpu_scheduler_flag(flags: str) -> str:
+  """XLA_FLAGS with CPU_SCHEDULER_FLAG added, unless the flags already set that option."""
+  if CPU_SCHEDULER_FLAG.split("=")[0] in flags:
+    return flags
+  return f"{flags} {CPU_SCHEDULER_FLAG}".strip()
+
+
+# XLA reads XLA_FLAGS when JAX first starts a backend, after this import.
+os.environ["XLA_FLAGS"] = with_cpu_scheduler_flag(os.environ.get("XLA_FLAGS", ""))

@@ -119,3 +119,21 @@ def test_mistyped_nested_key_one_line_exit_2(tmp_path, arg):
   lines = [line for line in proc.stderr.splitlines() if line.strip()]
   assert proc.returncode == 2 and len(lines) == 1 and arg.split("=")[0] in lines[0]
   assert not (tmp_path / "r").exists()
+
+
+@pytest.mark.parametrize("flags, expected", [
+    ("", "--xla_cpu_enable_concurrency_optimized_scheduler=false"),
+    ("--xla_force_host_platform_device_count=4",
+     "--xla_force_host_platform_device_count=4 --xla_cpu_enable_concurrency_optimized_scheduler=false"),
+    ("--xla_cpu_enable_concurrency_optimized_scheduler=true", "--xla_cpu_enable_concurrency_optimized_scheduler=true"),
+])
+def test_cpu_scheduler_flag_is_added_unless_set(flags, expected):
+  """Importing hrl_mjx turns XLA's CPU concurrency-optimised scheduler off (it let MJX's batched
+  Cholesky kernels deadlock at 512+ envs on 2 cores), keeping other flags and a value the user chose."""
+  from hrl_mjx import with_cpu_scheduler_flag
+
+  assert with_cpu_scheduler_flag(flags) == expected
+  env = dict(os.environ, XLA_FLAGS=flags)
+  out = subprocess.run([sys.executable, "-c", "import os, hrl_mjx; print(os.environ['XLA_FLAGS'])"], env=env,
+                       capture_output=True, text=True, check=True).stdout.strip()
+  assert out == expected
