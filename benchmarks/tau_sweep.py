@@ -50,6 +50,21 @@ QUICK = ["envs=16", "env.episode_length=40", "algo.windows_per_iter=2", "algo.wo
 FIELDS = ("episode_return", "success_rate", "reached_rate", "grasped_rate", "lifted_rate", "alpha_start", "alpha_end")
 
 
+def write_metrics_csv(path: str, metrics: dict, per_iter: int) -> int:
+  """metrics.csv as hrl_mjx.train writes it, from one seed's per-iteration metrics ({key: [iterations]}):
+  iteration, env_steps, episodes (so far), then the other keys. Returns the number of iterations."""
+  import numpy as np
+
+  cols = {k: np.asarray(v) for k, v in metrics.items() if k != "episodes"}
+  episodes = np.cumsum(np.asarray(metrics["episodes"]))
+  with open(path, "w", newline="") as f:
+    w = csv.writer(f)
+    w.writerow(["iteration", "env_steps", "episodes", *cols])
+    for i in range(len(episodes)):
+      w.writerow([i + 1, (i + 1) * per_iter, float(episodes[i]), *(float(cols[k][i]) for k in cols)])
+  return len(episodes)
+
+
 def run_cell(name: str, overrides: list[str], seeds: int, eval_episodes: int, out: str) -> dict:
   """Train `seeds` seeds of one setting in one vmapped computation, evaluate each, write run folders."""
   import jax
@@ -96,14 +111,7 @@ def run_cell(name: str, overrides: list[str], seeds: int, eval_episodes: int, ou
     if train_cfg.frozen_skills:  # seed s trained with the skills of seed s
       own |= {f"{k}_run": skill_dir(out, k, s) for k in ("reacher", "gripper")}
     OmegaConf.save(OmegaConf.merge(cfg, own), os.path.join(folder, "config.yaml"))
-    cols = {k: np.asarray(v[s]) for k, v in metrics.items()}
-    iters = len(cols["episodes"])
-    with open(os.path.join(folder, "metrics.csv"), "w", newline="") as f:
-      w = csv.writer(f)
-      w.writerow(["iteration", "env_steps", "episodes", *cols])
-      episodes = np.cumsum(cols["episodes"])
-      for i in range(iters):
-        w.writerow([i + 1, (i + 1) * per_iter, float(episodes[i]), *(float(cols[k][i]) for k in cols)])
+    iters = write_metrics_csv(os.path.join(folder, "metrics.csv"), {k: v[s] for k, v in metrics.items()}, per_iter)
     ckpt = Checkpointer(folder)  # the final state: `python -m hrl_mjx.render run_dir=<folder>` reads it
     ckpt.save(iters, jax.tree.map(lambda x: x[s], states))
     ckpt.close()

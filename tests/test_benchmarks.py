@@ -22,3 +22,20 @@ def test_throughput_quick_compares_all_trainers(tmp_path):
   assert by["raw env.step"]["vs_raw"] is None and by["brax ppo.train"]["vs_brax"] is None
   record = json.loads(out.read_text())
   assert record["benchmark"] == "throughput" and record["rows"] == rows and record["device"]
+
+
+def test_sweep_metrics_csv_reads_like_a_training_run(tmp_path):
+  """tau_sweep's per-seed metrics.csv has each column once, episodes counted so far (as hrl_mjx.train)."""
+  import csv
+
+  import numpy as np
+
+  from benchmarks.tau_sweep import write_metrics_csv
+
+  path = tmp_path / "metrics.csv"
+  n = write_metrics_csv(str(path), {"episodes": np.array([0.0, 4.0, 4.0]), "success_rate": np.array([0.0, 0.5, 1.0])}, 100)
+  with open(path) as f:
+    header = next(csv.reader(f))
+  rows = list(csv.DictReader(open(path)))
+  assert n == 3 and header == ["iteration", "env_steps", "episodes", "success_rate"]
+  assert [float(r["episodes"]) for r in rows] == [0.0, 4.0, 8.0] and rows[-1]["env_steps"] == "300"
