@@ -13,6 +13,10 @@
 #   std floored at 1 cm (radians for joints), and the Gaussian's mean kept in the action box by a tanh.
 #   Without them the worker's PPO updates blew up (approx KL in the hundreds, its mean actions in the
 #   hundreds where the env clips at 1) as soon as it gripped or lifted, and it collapsed (benchmarks/RESULTS.md).
+# - both learning rates fall linearly to 0 at total_steps (algo.lr_schedule=linear): at a constant rate
+#   the last updates undid a policy that had lifted in 97 % of episodes (14.5 % at the end); with the
+#   schedule three CPU seeds ended at 100, 98.5 and 95.1 % (benchmarks/RESULTS.md). Set total_steps to the
+#   budget you will train for: a run stopped early keeps a rate that has not fallen yet.
 mode: hierarchical
 tau: 10
 envs: 4096
@@ -40,3 +44,4 @@ algo:
   obs_clip: 10.0
   obs_std_min: 0.01
   worker_mean: tanh
+  lr_schedule: linear
