@@ -8,9 +8,13 @@
 # run's share, default 0.3) may be set. Sharing the card slows each run about as many times as there
 # are runs (2026-12-15, H100: five jobs, a fifth of the speed each); alone,
 # `timeout -s TERM 290 python3 -m hrl_mjx.train experiment=solve ...` is issue 6's 5-minute run.
-set -u
+set -u -f  # -f: the word splitting below must not expand Hydra lists ([a,b]) as file patterns
+mkdir -p "$OUT"
 export XLA_PYTHON_CLIENT_MEM_FRACTION=${XLA_PYTHON_CLIENT_MEM_FRACTION:-0.3}
 [ $# -gt 0 ] || set -- "hier_s0 seed=0" "hier_s1 seed=1" "flat_s0 seed=0 mode=flat"
+for spec in "$@"; do  # all checked before any run starts
+  [ -n "${spec// /}" ] || { echo "gpu_solve_ab.sh: an empty run argument (want \"NAME override ...\")" >&2; exit 2; }
+done
 names=()
 for spec in "$@"; do
   set -- $spec; name=$1; shift; names+=("$name")

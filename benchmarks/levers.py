@@ -64,7 +64,7 @@ def main(argv=None):
     if rows and rows[0]["variant"] == "base":
       row["/ base"] = round(row["steps_per_s"] / rows[0]["steps_per_s"], 2)
     else:
-      row["/ base"] = 1.0 if name == "base" else float("nan")
+      row["/ base"] = 1.0 if name == "base" else None
     rows.append(row)
     print(row, flush=True)
   report("levers", rows, args.out, variants={k: VARIANTS[k] for k in args.only or VARIANTS})

@@ -4,8 +4,8 @@ defaults:
   - _self_
 
 run_dir: ???              # a training run folder (holds config.yaml and checkpoints/)
-episodes: 16              # deterministic episodes, all run in parallel, fresh random object positions
-seed: 12345               # PRNG seed of the evaluation resets (kept apart from training seeds)
+episodes: 16              # episodes (deterministic unless sample=true), all run in parallel, fresh random object positions
+seed: 12345               # PRNG seed of the evaluation resets (and, with sample=true, of the actions) (kept apart from training seeds)
 checkpoint: latest        # latest | best (writes RUN_DIR/eval_best/)
 sample: false             # true: actions drawn from the policies as in training (writes RUN_DIR/eval_sampled/, or eval_best_sampled/), not their means
 near_start: 0.0           # share of episodes starting near the object: 0 the paper's home starts (whatever the run trained on) | null as in training

@@ -101,6 +101,8 @@ def evaluate(run_dir: str, episodes: int = 16, seed: int = 12345, checkpoint: st
   sample=True draws the actions from the policies instead (as in training). Writes RUN_DIR/<eval_folder>/."""
   if not is_int(episodes) or episodes <= 0:
     raise UsageError(f"episodes={episodes!r} is invalid: must be an integer > 0")
+  if not is_int(seed) or seed < 0:
+    raise UsageError(f"seed={seed!r} is invalid: must be an integer >= 0")
   if not isinstance(sample, bool):
     raise UsageError(f"sample={sample!r} is invalid: must be true or false")
   check_run(run_dir, checkpoint)

@@ -50,14 +50,15 @@ class Trainer:
   init: Callable[[jax.Array], TrainState]
   iteration: Callable[[TrainState], tuple[TrainState, dict]]
   rollout: Callable
-  evaluate: Callable  # (state, key, num_envs episodes in parallel, physics=False) -> per-step WorkerBatch
+  evaluate: Callable  # (state, key, num_envs episodes in parallel, physics=False, sample=False) -> (WorkerBatch, ManagerBatch)
   train: Callable[[jax.Array], tuple[TrainState, dict]]  # init, then cfg.num_iterations iterations
   train_from: Callable[[TrainState], tuple[TrainState, dict]]  # the iterations from a given state
 
 
 def _optimizer(cfg: TrainConfig, lr: float):
   # The learning rate lives in the optimiser state rather than in the compiled program, so runs that
-  # differ only in lr share one compilation (and a sweep can vmap over it).
+  # differ only in lr share one compilation (and a sweep can vmap over it). lr_schedule=linear compiles
+  # the run's update count into the program.
   parts = [optax.inject_hyperparams(optax.adam)(learning_rate=lr)]
   if cfg.max_grad_norm is not None:
     parts.insert(0, optax.clip_by_global_norm(cfg.max_grad_norm))
@@ -214,8 +215,10 @@ def make_trainer(env: Env, cfg: TrainConfig, shard_minibatches: Callable | None 
     """
     ecfg = dataclasses.replace(cfg, envs=num_envs)
     erollout = make_rollout(env, ecfg, worker, manager)
-    runner = init_runner(env, ecfg, key)
-    _, wb, mb = erollout(ts.worker_params, ts.manager_params, ts.normalizer, runner, key,
+    # Sampled actions get a key of their own (deterministic episodes keep the one key they always used).
+    k_reset, k_act = jax.random.split(key) if sample else (key, key)
+    runner = init_runner(env, ecfg, k_reset)
+    _, wb, mb = erollout(ts.worker_params, ts.manager_params, ts.normalizer, runner, k_act,
                          deterministic=not sample, windows=cfg.episode_length // cfg.tau, record_physics=physics,
                          bias=(ts.alpha_bias, ts.bias_after))
     return wb, mb

@@ -36,6 +36,7 @@ def test_sweep_metrics_csv_reads_like_a_training_run(tmp_path):
   n = write_metrics_csv(str(path), {"episodes": np.array([0.0, 4.0, 4.0]), "success_rate": np.array([0.0, 0.5, 1.0])}, 100)
   with open(path) as f:
     header = next(csv.reader(f))
-  rows = list(csv.DictReader(open(path)))
+  with open(path) as f:
+    rows = list(csv.DictReader(f))
   assert n == 3 and header == ["iteration", "env_steps", "episodes", "success_rate"]
   assert [float(r["episodes"]) for r in rows] == [0.0, 4.0, 8.0] and rows[-1]["env_steps"] == "300"

@@ -69,6 +69,8 @@ def test_evaluate_can_sample_the_actions_as_training_does(trained, tmp_path):
   assert open(os.path.join(run, "eval", "summary.json")).read() == before
   with pytest.raises(UsageError, match="sample="):
     evaluate(run, 3, sample="yes")
+  with pytest.raises(UsageError, match="seed="):
+    evaluate(run, 3, seed="abc")
 
 
 def test_resume_continues_from_latest(trained):

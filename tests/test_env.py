@@ -277,7 +277,8 @@ def test_held_start_puts_the_object_between_the_closed_pads():
                                         ("sim_dt", 0.03), ("min_start_dist", 5.0), ("action_mode", "torque"),
                                         ("hand_step", 0.0), ("grip_lift", -1.0),
                                         ("near_start", 1.5), ("near_noise", -0.01), ("held_start", 1.5),
-                                        ("held_height", 0.005), ("solver", "pgs"), ("solver_iterations", 0),
+                                        ("held_height", 0.005), ("solver", "pgs"), ("solver", ["newton"]), ("solver_iterations", 0),
+                                        ("solver_iterations", 10**10),
                                         ("ls_iterations", 2.5)])
 def test_config_refuses_bad_values(key, value):
   with pytest.raises(ValueError, match=f"env.{key}"):

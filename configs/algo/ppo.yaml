@@ -8,7 +8,7 @@ vf_coef: 0.5              # value loss weight
 ent_coef: 1.0e-3          # worker entropy bonus
 manager_ent_coef: 1.0e-3  # manager entropy bonus
 value_clip: null          # PPO2-style value clipping range; null: off
-lr_schedule: constant     # constant | linear: both levels' learning rates fall linearly to 0 at total_steps (CleanRL's anneal_lr); a resume to a larger total_steps follows the new total
+lr_schedule: constant     # constant | linear: both levels' learning rates fall linearly to 0 at total_steps (CleanRL's anneal_lr); a resume to a larger total_steps raises the rate again, to 1 - updates done / the new total
 epochs: 4                 # passes over each iteration's batch
 num_minibatches: 4        # minibatches per pass (same count for both levels); must divide envs * windows_per_iter
 max_grad_norm: null       # global gradient-norm clip of each level (actor + critic); null: off, as in brax
