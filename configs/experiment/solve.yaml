@@ -19,13 +19,13 @@
 #   budget you will train for: a run stopped early keeps a rate that has not fallen yet.
 mode: hierarchical
 tau: 10
-envs: 4096
-total_steps: 50000000
+envs: 1024                 # 4,096 envs (4x the batch, a quarter of the updates per step) gripped but never lifted in 50M steps on an H100; 1,024 lifted from 3.5M
+total_steps: 12000000      # about 2.5 minutes on an H100 including compile (1,024 envs: 102,000 steps/s)
 lr: 1.0e-3
 manager_lr: 1.0e-3
 manager_reward: task
 alpha_bias: 0.0
-checkpoint_every: 200      # a 4,096-env checkpoint takes about 1.2 s on an H100: every 10 iterations cost 30 % of the budget (at CPU sizes pass checkpoint_every=10: `best` is only kept at checkpoints)
+checkpoint_every: 50       # a 4,096-env checkpoint took 1.2 s on an H100: every 10 iterations cost 30 % of the budget (at CPU sizes pass checkpoint_every=10: `best` is only kept at checkpoints)
 env:
   episode_length: 200
   action_mode: cartesian
@@ -39,7 +39,7 @@ algo:
   windows_per_iter: 2
   gamma: 0.97
   epochs: 4
-  num_minibatches: 16
+  num_minibatches: 4        # 5,120 samples each
   max_grad_norm: 1.0
   obs_clip: 10.0
   obs_std_min: 0.01
