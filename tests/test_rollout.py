@@ -156,3 +156,30 @@ def test_train_vmaps_over_seeds():
   assert metrics["alpha_mean"].shape == (2, 3) and np.all(np.asarray(states.iteration) == 3)
   w = jax.tree.leaves(states.worker_params)[0]
   assert not np.allclose(w[0], w[1])
+
+
+def test_lr_schedule_counts_every_update_of_a_run():
+  """lr_schedule=linear inside the trainer: each iteration advances both levels' schedule by
+  epochs * minibatches updates, so the run's last update is the schedule's last, with the rate at 0 after it."""
+  import optax
+
+  env = CountingEnv([3.0, 0.0, 0.0, 5.0])
+  cfg = TrainConfig(tau=TAU, envs=4, episode_length=20, windows_per_iter=2, num_minibatches=2, epochs=3,
+                    mode="hierarchical", total_steps=3 * 40, lr_schedule="linear", worker_hidden=(8,),
+                    manager_hidden=(8,))
+  trainer = make_trainer(env, cfg)
+  ts = trainer.init(jax.random.PRNGKey(0))
+
+  def counts(opt_state):
+    is_sched = lambda x: isinstance(x, optax.ScaleByScheduleState)  # noqa: E731
+    return [int(s.count) for s in jax.tree.leaves(opt_state, is_leaf=is_sched) if is_sched(s)]
+
+  step = jax.jit(trainer.iteration)
+  for done in range(1, cfg.num_iterations + 1):
+    ts, _ = step(ts)
+    assert counts(ts.worker_opt) == counts(ts.manager_opt) == [done * cfg.epochs * cfg.num_minibatches]
+  # The schedule is spent: one iteration past total_steps moves no parameter of either level.
+  after, _ = step(ts)
+  for a, b in zip(jax.tree.leaves((ts.worker_params, ts.manager_params)),
+                  jax.tree.leaves((after.worker_params, after.manager_params))):
+    np.testing.assert_array_equal(a, b)
