@@ -1,6 +1,6 @@
 """Issue 6's table: experiment=solve over several seeds, with and without the paper's bias, and flat PPO.
 
-    python benchmarks/solve.py --seeds 3 --out runs/solve_seeds        # GPU: each cell about 5 minutes
+    python benchmarks/solve.py --seeds 3 --out runs/solve_seeds        # GPU: 3 seeds x 1,024 envs in one program per cell
     python benchmarks/solve.py --quick --out /tmp/solve_quick          # CPU smoke: tiny sizes, minutes
 
 Cells, all at the same env, budget (--steps per seed), network sizes and PPO settings:
@@ -34,7 +34,7 @@ CELLS = {
 def main(argv=None):
   p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
   p.add_argument("--seeds", type=int, default=3)
-  p.add_argument("--steps", type=int, default=40_000_000, help="env steps per seed")
+  p.add_argument("--steps", type=int, default=12_000_000, help="env steps per seed (the preset's total_steps)")
   p.add_argument("--eval-episodes", type=int, default=1024)
   p.add_argument("--only", nargs="+", choices=list(CELLS), help="run only these cells")
   p.add_argument("--quick", action="store_true", help="tiny sizes for a CPU smoke run")
