@@ -19,7 +19,7 @@
 #   budget you will train for: a run stopped early keeps a rate that has not fallen yet.
 mode: hierarchical
 tau: 10
-envs: 1024                 # 4,096 envs (4x the batch, a quarter of the updates per step) gripped but never lifted in 50M steps on an H100; 1,024 lifted from 3.5M
+envs: 1024                 # on an H100, 4,096 envs x 16 minibatches (the same updates per env step, on 4x longer rollouts) gripped but never lifted in 50M steps; 1,024 x 4 lifted from 2.9M
 total_steps: 12000000      # about 2.5 minutes on an H100 including compile (1,024 envs: 102,000 steps/s)
 lr: 1.0e-3
 manager_lr: 1.0e-3
