@@ -20,12 +20,12 @@
 mode: hierarchical
 tau: 10
 envs: 1024                 # on an H100, 4,096 envs x 16 minibatches (the same updates per env step, on 4x longer rollouts) gripped but never lifted in 50M steps; 1,024 x 4 lifted from 2.9M
-total_steps: 12000000      # about 2.5 minutes on an H100 including compile (1,024 envs: 102,000 steps/s)
+total_steps: 12000000      # about 2.6 minutes on an H100 with compile, estimated from 102,000 steps/s and a 40 s compile (not yet run to its end there)
 lr: 1.0e-3
 manager_lr: 1.0e-3
 manager_reward: task
 alpha_bias: 0.0
-checkpoint_every: 50       # a 4,096-env checkpoint took 1.2 s on an H100: every 10 iterations cost 30 % of the budget (at CPU sizes pass checkpoint_every=10: `best` is only kept at checkpoints)
+checkpoint_every: 50       # 4,096 envs' checkpoint took 1.2 s on an H100, so every 10 iterations cost 30 % of that run (at CPU sizes pass checkpoint_every=10: `best` is only kept at checkpoints)
 env:
   episode_length: 200
   action_mode: cartesian
