@@ -12,7 +12,7 @@ pack() { (cd $S && tar czf $OUT/solve_cells.tgz --exclude=checkpoints --exclude=
 for cell in solve solve_flat solve_bias; do
   L=$(( LIMIT - 15 - $(el) )); echo "== $cell limit $L t=$(el)"
   [ $L -gt 90 ] || break
-  timeout $L python3 benchmarks/solve.py --seeds 3 --steps 12000000 --only $cell --out $S/$cell "$@" > $S/$cell.log 2>&1; echo "rc $? t=$(el)"
+  timeout $L python3 benchmarks/solve.py --seeds 3 --only $cell --out $S/$cell "$@" > $S/$cell.log 2>&1; echo "rc $? t=$(el)"
   tail -n 3 $S/$cell.log; cat $S/$cell/$cell/cell.json 2>/dev/null; pack
 done
 L=$(( LIMIT - 10 - $(el) ))

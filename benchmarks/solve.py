@@ -34,7 +34,7 @@ CELLS = {
 def main(argv=None):
   p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
   p.add_argument("--seeds", type=int, default=3)
-  p.add_argument("--steps", type=int, default=12_000_000, help="env steps per seed (the preset's total_steps)")
+  p.add_argument("--steps", type=int, default=None, help="env steps per seed (default: experiment=solve's total_steps)")
   p.add_argument("--eval-episodes", type=int, default=1024)
   p.add_argument("--only", nargs="+", choices=list(CELLS), help="run only these cells")
   p.add_argument("--quick", action="store_true", help="tiny sizes for a CPU smoke run")
@@ -44,7 +44,7 @@ def main(argv=None):
   if args.quick:
     args.seeds, args.steps, args.eval_episodes = 2, 1280, 8
   quick = QUICK + ["bias_after=20"] if args.quick else []  # the bias inside the quick 40-step episodes
-  extra = quick + args.overrides + [f"total_steps={args.steps}"]
+  extra = quick + args.overrides + ([f"total_steps={args.steps}"] if args.steps is not None else [])
   cells = [(name, o) for name, o in CELLS.items() if not args.only or name in args.only]
   rows = run_cells(cells, extra, args.seeds, args.eval_episodes, args.out)
   for r in rows:
