@@ -18,6 +18,9 @@ def device_name() -> str:
 
 
 def commit() -> str:
+  """This checkout's short commit, or $HRL_MJX_COMMIT where there is no git (the GPU machine's copy)."""
+  if os.environ.get("HRL_MJX_COMMIT"):
+    return os.environ["HRL_MJX_COMMIT"]
   try:
     return subprocess.check_output(["git", "rev-parse", "--short", "HEAD"], text=True,
                                    stderr=subprocess.DEVNULL, cwd=os.path.dirname(__file__)).strip()

@@ -53,7 +53,10 @@ def main(argv=None):
   p.add_argument("--out", default=None, help="JSON path (default benchmarks/results/env_throughput_<platform>.json)")
   args = p.parse_args(argv)
   env = GraspEnv()
-  rows = [measure(env, n, args.steps) for n in args.envs]
+  rows = []
+  for n in args.envs:  # one row at a time, so a run cut by a time limit still shows what it measured
+    rows.append(measure(env, n, args.steps))
+    print(rows[-1], flush=True)
   report("env_throughput", rows, args.out, substeps=env.config.n_substeps)
   return rows
 
