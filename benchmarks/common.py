@@ -28,6 +28,9 @@ def commit() -> str:
     return "unknown"
 
 
+START_COMMIT = commit()  # taken when the script starts: a long run may end after HEAD has moved on
+
+
 def timed(fn, *args):
   """(result, seconds) of fn(*args), blocking until the result is computed."""
   start = time.perf_counter()
@@ -43,7 +46,7 @@ def report(name: str, rows: list[dict], out: str | None = None, **meta) -> str:
   print("-+-".join("-" * w for w in widths))
   for r in rows:
     print(" | ".join(_fmt(r[k]).rjust(w) for k, w in zip(keys, widths)))
-  record = {"benchmark": name, "device": device_name(), "jax": jax.__version__, "commit": commit(),
+  record = {"benchmark": name, "device": device_name(), "jax": jax.__version__, "commit": START_COMMIT,
             "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
             **meta, "rows": rows}
   out = out or os.path.join(RESULTS_DIR, f"{name}_{jax.devices()[0].platform}.json")
