@@ -6,10 +6,9 @@
 #   levers   levers.py at 4,096 envs (solver settings, with the scripted grasp as a physics check)
 #   OUT=/path LIMIT=570 bash benchmarks/gpu_perf.sh [step ...]     # default: all four, in this order
 set -u
-T0=$(date +%s); el() { echo $(( $(date +%s) - T0 )); }
-LIMIT=${LIMIT:-570}
+. "$(dirname "$0")/gpu_common.sh"
 step() {
-  local name=$1; shift; local L=$(( LIMIT - 10 - $(el) ))
+  local name=$1; shift; local L=$(left 10)
   [ $L -gt 60 ] || { echo "== $name skipped: $L s left"; return; }
   echo "== $name limit $L t=$(el)"
   timeout $L "$@" > $OUT/$name.log 2>&1; echo "rc $? t=$(el)"; tail -n 14 $OUT/$name.log

@@ -6,12 +6,14 @@
 # $OUT/solve_cells.tgz as each part ends, so a call cut by its time limit keeps what finished.
 #   OUT=/path LIMIT=580 bash benchmarks/gpu_solve_cells.sh      # LIMIT: the whole command's seconds
 #   OUT=/tmp/o LIMIT=900 bash benchmarks/gpu_solve_cells.sh --quick   # CPU smoke (arguments go to solve.py)
+# SWEEP="ARGS" also runs benchmarks/tau_sweep.py --seeds 3 --parallel 3 ARGS (e.g. "--taus 10 20 --no-baselines")
+# beside the second part, into sweep/ of the archive (issue 4; as shared, their steps/s are not figures either).
 set -u
-T0=$(date +%s); el() { echo $(( $(date +%s) - T0 )); }
-LIMIT=${LIMIT:-580}; S=/tmp/sv; mkdir -p $S
+. "$(dirname "$0")/gpu_common.sh"
+S=/tmp/sv; mkdir -p $S
 pack() { (cd $S && flock $S/.lock tar czf $OUT/solve_cells.tgz --exclude=.lock --exclude=checkpoints --exclude='jit_*' .); }  # parts end at once
 cell() {  # cell NAME MEMORY_FRACTION [solve.py args]
-  local name=$1 mem=$2; shift 2; local L=$(( LIMIT - 15 - $(el) ))
+  local name=$1 mem=$2; shift 2; local L=$(left 15)
   [ $L -gt 90 ] || { echo "== $name skipped: $L s left"; return; }
   echo "== $name limit $L t=$(el)"
   XLA_PYTHON_CLIENT_MEM_FRACTION=$mem timeout $L python3 benchmarks/solve.py --seeds 3 --only $name \
@@ -19,13 +21,22 @@ cell() {  # cell NAME MEMORY_FRACTION [solve.py args]
   tail -n 3 $S/$name.log; cat $S/$name/$name/cell.json 2>/dev/null; echo; pack
 }
 traj() {
-  local L=$(( LIMIT - 10 - $(el) )); [ $L -gt 45 ] && [ -d $S/solve/solve/0/checkpoints ] || return
+  local L=$(left 10); [ $L -gt 45 ] && [ -d $S/solve/solve/0/checkpoints ] || return
   XLA_PYTHON_CLIENT_MEM_FRACTION=0.1 timeout $L python3 -c "
 import numpy as np; from hrl_mjx.render import trajectory
 env,q,v,a,s = trajectory('$S/solve/solve/0', 4)
 np.savez_compressed('$S/traj.npz', s_qpos=q, s_qvel=v, s_alpha=a, s_step=s)" > $S/traj.log 2>&1
   echo "== traj rc $? t=$(el)"; pack
 }
+sweep() {  # tau_sweep.py with the arguments in $SWEEP; each finished cell's folder is packed as it ends
+  local L=$(left 20); [ -n "${SWEEP:-}" ] && [ $L -gt 120 ] || return
+  echo "== sweep limit $L t=$(el): $SWEEP"
+  XLA_PYTHON_CLIENT_MEM_FRACTION=0.12 timeout $L python3 benchmarks/tau_sweep.py --seeds 3 --parallel 3 \
+    $SWEEP --out $S/sweep > $S/sweep.log 2>&1 &
+  while kill -0 $! 2>/dev/null; do sleep 20; pack; done
+  echo "== sweep done t=$(el)"; tail -n 20 $S/sweep.log; pack
+}
 cell solve 0.75 "$@"
-cell solve_flat 0.4 "$@" & cell solve_bias 0.4 "$@" & traj & wait
+if [ -n "${SWEEP:-}" ]; then M=0.2; else M=0.4; fi
+cell solve_flat $M "$@" & cell solve_bias $M "$@" & traj & sweep & wait
 ls -la $OUT; echo "end t=$(el)"

@@ -11,7 +11,8 @@ As in tau_sweep.py, the seeds of a cell train at once in one vmapped computation
 process, and each seed is a run folder under OUT/<cell>/<seed> (`python -m hrl_mjx.render
 run_dir=OUT/solve/0`, `python -m hrl_mjx.plots OUT/solve`), evaluated on --eval-episodes deterministic
 episodes from the paper's home starts. compile_s + train_s is a cell's training wall-clock, all its
-seeds together. The summary goes to OUT/summary.json and, unless --quick, benchmarks/results/.
+seeds together. The summary goes to OUT/summary.json and, for all cells (no --quick, no --only),
+benchmarks/results/solve_<platform>.json.
 """
 
 from __future__ import annotations
@@ -51,7 +52,7 @@ def main(argv=None):
     r["train_incl_compile_s"] = round(r["compile_s"] + r["train_s"], 1)
   meta = {"steps": args.steps, "overrides": args.overrides, "eval_episodes": args.eval_episodes}
   path = report("solve", rows, os.path.join(args.out, "summary.json"), quick=args.quick, **meta)
-  if not args.quick:
+  if not (args.quick or args.only):  # a part of the table does not replace the whole table's file
     report("solve", rows, None, **meta)
   return rows, path
 

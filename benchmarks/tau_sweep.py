@@ -3,17 +3,19 @@
     python benchmarks/tau_sweep.py --quick                        # CPU, tiny: minutes
     python benchmarks/tau_sweep.py --seeds 4                      # the paper's budget: 2M steps, 500-step episodes
     python benchmarks/tau_sweep.py --seeds 4 --steps 20000000     # the long budget
+    python3 benchmarks/tau_sweep.py --seeds 3 --parallel 4        # GPU: four cells at once share the card
 
 Cells: experiment 1 (plain alpha) and experiment 2 (biased alpha, b = 0.5, N = 100) at every tau, and
 the baselines once (flat PPO on the task reward, on a fixed blend alpha = 0.5 and on a linear
 schedule alpha from 1 to 0; Klimek et al.'s two frozen skills under a hard-choice manager, its skills
 pre-trained first as two more flat cells), all at the same budget and seeds. The seeds of one cell train in one
 jitted computation (`jax.vmap` of `Trainer.train` over PRNG keys); every cell runs in a fresh
-process, so compile caches and device memory do not leak between cells.
+process, so compile caches and device memory do not leak between cells; its output goes to OUT/logs/.
 
 Each seed is written as a run folder (config.yaml, metrics.csv, checkpoints/latest, eval/summary.json,
 eval/alpha_trace.csv) under OUT/<cell>/<seed>, so `python -m hrl_mjx.plots OUT/<cell>` and the
-notebooks read it like any run. The summary goes to OUT/summary.json and benchmarks/results/.
+notebooks read it like any run. The summary goes to OUT/summary.json and, for a whole grid (no --only),
+to benchmarks/results/tau_sweep_<platform>.json.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ import csv
 import dataclasses
 import json
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -133,20 +136,60 @@ def run_cell(name: str, overrides: list[str], seeds: int, eval_episodes: int, ou
 
 
 def run_cells(cells: list[tuple[str, list[str]]], extra: list[str], seeds: int, eval_episodes: int,
-              out: str) -> list[dict]:
-  """run_cell for each (name, overrides + extra), each in a fresh process; their summary rows."""
+              out: str, parallel: int = 1) -> list[dict]:
+  """run_cell for each (name, overrides + extra), each in a fresh process, up to `parallel` at once (the
+  Klimek manager after its skills); their summary rows, in the order of `cells`. With parallel > 1 each
+  process gets 0.9 / parallel of the GPU's memory (unless XLA_PYTHON_CLIENT_MEM_FRACTION is set) and the
+  cells share the card, so their steps/s are not figures."""
   if os.path.exists(os.path.join(out, "summary.json")):
     sys.exit(f"error: out={out!r} already holds a sweep (summary.json): pass another --out")
-  rows = []
-  for name, overrides in cells:
-    cmd = [sys.executable, os.path.abspath(__file__), "--cell", name, json.dumps(overrides + extra),
-           "--seeds", str(seeds), "--eval-episodes", str(eval_episodes), "--out", out]
-    print(f"[{len(rows) + 1}/{len(cells)}] {name}: {' '.join(overrides)}", flush=True)
-    proc = subprocess.run(cmd, capture_output=True, text=True)
-    if proc.returncode != 0:
-      sys.exit(f"error: cell {name} failed (exit {proc.returncode}):\n{proc.stderr[-3000:]}")
-    rows.append(json.loads(proc.stdout.strip().splitlines()[-1]))
-  return rows
+  env = dict(os.environ)
+  if parallel > 1:
+    env.setdefault("XLA_PYTHON_CLIENT_MEM_FRACTION", f"{0.9 / parallel:.2f}")
+  names = [name for name, _ in cells]
+  waits = {name: [s for s in SKILLS if s in names] if name in KLIMEK else [] for name in names}
+  pending, running, rows, failed = list(cells), {}, {}, []
+  signal.signal(signal.SIGTERM, lambda *_: sys.exit("error: stopped by SIGTERM"))  # `timeout`: runs the finally
+  try:
+    _schedule(pending, running, rows, failed, waits, names, extra, seeds, eval_episodes, out, parallel, env)
+  finally:
+    for proc, _ in running.values():  # no cell outlives the sweep
+      proc.kill()
+  if failed:
+    sys.exit(f"error: cells {', '.join(failed)} did not finish (the others' cell.json are under {out})")
+  return [rows[name] for name in names]
+
+
+def _schedule(pending, running, rows, failed, waits, names, extra, seeds, eval_episodes, out, parallel, env):
+  """run_cells' loop: start what is ready, collect what ended, until nothing is pending or running."""
+  while pending or running:
+    ready = [c for c in pending if all(s in rows for s in waits[c[0]])]
+    while ready and len(running) < parallel:
+      name, overrides = ready.pop(0)
+      pending.remove((name, overrides))
+      cmd = [sys.executable, os.path.abspath(__file__), "--cell", name, json.dumps(overrides + extra),
+             "--seeds", str(seeds), "--eval-episodes", str(eval_episodes), "--out", out]
+      print(f"[{names.index(name) + 1}/{len(names)}] {name}: {' '.join(overrides)}", flush=True)
+      logs = [os.path.join(out, "logs", f"{name}.{ext}") for ext in ("out", "err")]  # files: a pipe could fill
+      os.makedirs(os.path.dirname(logs[0]), exist_ok=True)
+      with open(logs[0], "w") as o, open(logs[1], "w") as e:
+        running[name] = (subprocess.Popen(cmd, stdout=o, stderr=e, text=True, env=env), logs)
+    if not running:  # what is left waits on a cell that failed
+      failed += [name for name, _ in pending]
+      break
+    time.sleep(0.5)
+    for name, (proc, logs) in list(running.items()):
+      if proc.poll() is None:
+        continue
+      del running[name]
+      with open(logs[0]) as o, open(logs[1]) as e:
+        stdout, stderr = o.read(), e.read()
+      if proc.returncode != 0:
+        print(f"error: cell {name} failed (exit {proc.returncode}):\n{stderr[-3000:]}", file=sys.stderr, flush=True)
+        failed.append(name)
+        continue
+      rows[name] = json.loads(stdout.strip().splitlines()[-1])
+      print(f"done {name} ({len(rows)}/{len(names)})", flush=True)
 
 
 def main(argv=None):
@@ -160,6 +203,7 @@ def main(argv=None):
   p.add_argument("--only", nargs="+", metavar="CELL", help="run only these cells (names as in the table, e.g. klimek_reacher)")
   p.add_argument("--quick", action="store_true", help="tiny sizes for a CPU smoke run")
   p.add_argument("--out", default="runs/tau_sweep")
+  p.add_argument("--parallel", type=int, default=1, help="cells run at once, each in its own process (GPU: they share the card)")
   p.add_argument("--cell", nargs=2, metavar=("NAME", "OVERRIDES_JSON"), help=argparse.SUPPRESS)
   p.add_argument("overrides", nargs="*", help="extra config overrides for every cell, e.g. envs=1024")
   args = p.parse_args(argv)
@@ -180,11 +224,13 @@ def main(argv=None):
     if unknown:
       sys.exit(f"error: --only {unknown[0]!r} is not a cell: cells are {', '.join(name for name, _ in cells)}")
     cells = [(name, o) for name, o in cells if name in args.only]
-  rows = run_cells(cells, extra, args.seeds, args.eval_episodes, args.out)
-  path = report("tau_sweep", rows, os.path.join(args.out, "summary.json"), steps=args.steps,
-                overrides=args.overrides, quick=args.quick)
-  if not args.quick:
-    report("tau_sweep", rows, None, steps=args.steps, overrides=args.overrides)
+  if args.parallel < 1:
+    sys.exit(f"error: --parallel {args.parallel}: allowed are integers >= 1")
+  rows = run_cells(cells, extra, args.seeds, args.eval_episodes, args.out, args.parallel)
+  meta = {"steps": args.steps, "overrides": args.overrides, "parallel": args.parallel}
+  path = report("tau_sweep", rows, os.path.join(args.out, "summary.json"), quick=args.quick, **meta)
+  if not (args.quick or args.only):  # a part of the grid does not replace the whole grid's file
+    report("tau_sweep", rows, None, **meta)
   print(f"plots: python -m hrl_mjx.plots {args.out}/<cell> --out DIR")
   return rows, path
 
