@@ -68,8 +68,9 @@ def write_metrics_csv(path: str, metrics: dict, per_iter: int) -> int:
   return len(episodes)
 
 
-def run_cell(name: str, overrides: list[str], seeds: int, eval_episodes: int, out: str) -> dict:
-  """Train `seeds` seeds of one setting in one vmapped computation, evaluate each, write run folders."""
+def run_cell(name: str, overrides: list[str], seeds: int, eval_episodes: int, out: str, first_seed: int = 0) -> dict:
+  """Train seeds first_seed .. first_seed + seeds - 1 of one setting in one vmapped computation, evaluate
+  each, write run folders."""
   import jax
   import numpy as np
   from omegaconf import OmegaConf
@@ -87,11 +88,12 @@ def run_cell(name: str, overrides: list[str], seeds: int, eval_episodes: int, ou
   cfg = compose(overrides)
   train_cfg, env_cfg = build_configs(cfg)
   trainer = make_trainer(GraspEnv(env_cfg), train_cfg)
-  keys = jax.numpy.stack([jax.random.PRNGKey(s) for s in range(seeds)])  # seed s = the CLI's seed=s
+  ids = range(first_seed, first_seed + seeds)
+  keys = jax.numpy.stack([jax.random.PRNGKey(s) for s in ids])  # seed s = the CLI's seed=s
   states = jax.jit(jax.vmap(trainer.init))(keys)
   if train_cfg.frozen_skills:
     skills = [{k: load_skill(skill_dir(out, k, s)).params for k in ("reacher", "gripper")}
-              for s in range(seeds)]
+              for s in ids]
     states = states.replace(worker_params=jax.tree.map(lambda *x: jax.numpy.stack(x), *skills))
   start = time.perf_counter()
   train = jax.jit(jax.vmap(trainer.train_from)).lower(states).compile()  # ahead of time: compile timed apart
@@ -103,27 +105,28 @@ def run_cell(name: str, overrides: list[str], seeds: int, eval_episodes: int, ou
   home = trainer if env_cfg.near_start == env_cfg.held_start == 0 else make_trainer(
       GraspEnv(dataclasses.replace(env_cfg, near_start=0.0, held_start=0.0)), train_cfg)
   evaluate = jax.jit(jax.vmap(lambda s, k: home.evaluate(s, k, eval_episodes)[0]))
-  wb = jax.device_get(evaluate(states, jax.random.split(jax.random.PRNGKey(12345), seeds)))
+  eval_keys = jax.numpy.stack([jax.random.fold_in(jax.random.PRNGKey(12345), s) for s in ids])  # by seed alone
+  wb = jax.device_get(evaluate(states, eval_keys))
   metrics = jax.device_get(metrics)
   per_iter = train_cfg.steps_per_iter
   seed_rows = []
-  for s in range(seeds):
+  for i, s in enumerate(ids):
     folder = os.path.join(out, name, str(s))
     os.makedirs(folder, exist_ok=True)
     own = {"seed": s, "run_dir": folder}
     if train_cfg.frozen_skills:  # seed s trained with the skills of seed s
       own |= {f"{k}_run": skill_dir(out, k, s) for k in ("reacher", "gripper")}
     OmegaConf.save(OmegaConf.merge(cfg, own), os.path.join(folder, "config.yaml"))
-    iters = write_metrics_csv(os.path.join(folder, "metrics.csv"), {k: v[s] for k, v in metrics.items()}, per_iter)
+    iters = write_metrics_csv(os.path.join(folder, "metrics.csv"), {k: v[i] for k, v in metrics.items()}, per_iter)
     ckpt = Checkpointer(folder)  # the final state: `python -m hrl_mjx.render run_dir=<folder>` reads it
-    ckpt.save(iters, jax.tree.map(lambda x: x[s], states))
+    ckpt.save(iters, jax.tree.map(lambda x, i=i: x[i], states))
     ckpt.close()
-    wb_s = jax.tree.map(lambda x: x[s], wb)
+    wb_s = jax.tree.map(lambda x, i=i: x[i], wb)
     summary = {"run_dir": os.path.abspath(folder), "step": iters * per_iter} | summarize(wb_s)
     write_eval(folder, summary, np.asarray(wb_s.alpha))
     seed_rows.append(summary)
   total = train_cfg.num_iterations * per_iter * seeds
-  row = {"cell": name, "tau": train_cfg.tau, "mode": train_cfg.mode, "seeds": seeds,
+  row = {"cell": name, "tau": train_cfg.tau, "mode": train_cfg.mode, "seeds": seeds, "first_seed": first_seed,
          "env_steps": train_cfg.num_iterations * per_iter}
   for k in FIELDS:
     vals = np.array([r[k] for r in seed_rows])
@@ -136,7 +139,7 @@ def run_cell(name: str, overrides: list[str], seeds: int, eval_episodes: int, ou
 
 
 def run_cells(cells: list[tuple[str, list[str]]], extra: list[str], seeds: int, eval_episodes: int,
-              out: str, parallel: int = 1) -> list[dict]:
+              out: str, parallel: int = 1, first_seed: int = 0) -> list[dict]:
   """run_cell for each (name, overrides + extra), each in a fresh process, up to `parallel` at once (the
   Klimek manager after its skills); their summary rows, in the order of `cells`. With parallel > 1 each
   process gets 0.9 / parallel of the GPU's memory (unless XLA_PYTHON_CLIENT_MEM_FRACTION is set) and the
@@ -151,7 +154,8 @@ def run_cells(cells: list[tuple[str, list[str]]], extra: list[str], seeds: int, 
   pending, running, rows, failed = list(cells), {}, {}, []
   signal.signal(signal.SIGTERM, lambda *_: sys.exit("error: stopped by SIGTERM"))  # `timeout`: runs the finally
   try:
-    _schedule(pending, running, rows, failed, waits, names, extra, seeds, eval_episodes, out, parallel, env)
+    _schedule(pending, running, rows, failed, waits, names, extra, seeds, eval_episodes, out, parallel, env,
+              first_seed)
   finally:
     for proc, _ in running.values():  # no cell outlives the sweep
       proc.kill()
@@ -160,7 +164,8 @@ def run_cells(cells: list[tuple[str, list[str]]], extra: list[str], seeds: int, 
   return [rows[name] for name in names]
 
 
-def _schedule(pending, running, rows, failed, waits, names, extra, seeds, eval_episodes, out, parallel, env):
+def _schedule(pending, running, rows, failed, waits, names, extra, seeds, eval_episodes, out, parallel, env,
+              first_seed):
   """run_cells' loop: start what is ready, collect what ended, until nothing is pending or running."""
   while pending or running:
     ready = [c for c in pending if all(s in rows for s in waits[c[0]])]
@@ -168,7 +173,8 @@ def _schedule(pending, running, rows, failed, waits, names, extra, seeds, eval_e
       name, overrides = ready.pop(0)
       pending.remove((name, overrides))
       cmd = [sys.executable, os.path.abspath(__file__), "--cell", name, json.dumps(overrides + extra),
-             "--seeds", str(seeds), "--eval-episodes", str(eval_episodes), "--out", out]
+             "--seeds", str(seeds), "--first-seed", str(first_seed), "--eval-episodes", str(eval_episodes),
+             "--out", out]
       print(f"[{names.index(name) + 1}/{len(names)}] {name}: {' '.join(overrides)}", flush=True)
       logs = [os.path.join(out, "logs", f"{name}.{ext}") for ext in ("out", "err")]  # files: a pipe could fill
       os.makedirs(os.path.dirname(logs[0]), exist_ok=True)
@@ -196,6 +202,7 @@ def main(argv=None):
   p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
   p.add_argument("--taus", type=int, nargs="+", default=[5, 10, 20])
   p.add_argument("--seeds", type=int, default=3)
+  p.add_argument("--first-seed", type=int, default=0, help="seeds are first-seed .. first-seed + seeds - 1")
   p.add_argument("--steps", type=int, default=2_000_000, help="env steps per seed (paper: 4000 episodes of 500)")
   p.add_argument("--baseline-tau", type=int, default=20, help="window length (rollout = windows * tau) of the flat baselines")
   p.add_argument("--eval-episodes", type=int, default=256)
@@ -208,7 +215,7 @@ def main(argv=None):
   p.add_argument("overrides", nargs="*", help="extra config overrides for every cell, e.g. envs=1024")
   args = p.parse_args(argv)
   if args.cell:  # one cell, in its own process (spawned below)
-    row = run_cell(args.cell[0], json.loads(args.cell[1]), args.seeds, args.eval_episodes, args.out)
+    row = run_cell(args.cell[0], json.loads(args.cell[1]), args.seeds, args.eval_episodes, args.out, args.first_seed)
     print(json.dumps(row))
     return [row]
   if args.quick:
@@ -224,9 +231,10 @@ def main(argv=None):
     if unknown:
       sys.exit(f"error: --only {unknown[0]!r} is not a cell: cells are {', '.join(name for name, _ in cells)}")
     cells = [(name, o) for name, o in cells if name in args.only]
-  if args.parallel < 1:
-    sys.exit(f"error: --parallel {args.parallel}: allowed are integers >= 1")
-  rows = run_cells(cells, extra, args.seeds, args.eval_episodes, args.out, args.parallel)
+  for key, value, low in (("--parallel", args.parallel, 1), ("--seeds", args.seeds, 1), ("--first-seed", args.first_seed, 0)):
+    if value < low:
+      sys.exit(f"error: {key} {value}: allowed are integers >= {low}")
+  rows = run_cells(cells, extra, args.seeds, args.eval_episodes, args.out, args.parallel, args.first_seed)
   meta = {"steps": args.steps, "overrides": args.overrides, "parallel": args.parallel}
   path = report("tau_sweep", rows, os.path.join(args.out, "summary.json"), quick=args.quick, **meta)
   if not (args.quick or args.only):  # a part of the grid does not replace the whole grid's file
