@@ -139,51 +139,53 @@ def run_cell(name: str, overrides: list[str], seeds: int, eval_episodes: int, ou
 
 
 def run_cells(cells: list[tuple[str, list[str]]], extra: list[str], seeds: int, eval_episodes: int,
-              out: str, parallel: int = 1, first_seed: int = 0) -> list[dict]:
+              out: str, parallel: int = 1, first_seed: int = 0, command=None) -> list[dict]:
   """run_cell for each (name, overrides + extra), each in a fresh process, up to `parallel` at once (the
   Klimek manager after its skills); their summary rows, in the order of `cells`. With parallel > 1 each
   process gets 0.9 / parallel of the GPU's memory (unless XLA_PYTHON_CLIENT_MEM_FRACTION is set) and the
-  cells share the card, so their steps/s are not figures."""
+  cells share the card, so their steps/s are not figures. `command(name, overrides)` gives a cell's
+  argv (default: this script's --cell); its last line of stdout is the cell's row, as JSON."""
   if os.path.exists(os.path.join(out, "summary.json")):
     sys.exit(f"error: out={out!r} already holds a sweep (summary.json): pass another --out")
+  command = command or (lambda name, overrides: [
+      sys.executable, os.path.abspath(__file__), "--cell", name, json.dumps(overrides + extra), "--seeds",
+      str(seeds), "--first-seed", str(first_seed), "--eval-episodes", str(eval_episodes), "--out", out])
   env = dict(os.environ)
   if parallel > 1:
     env.setdefault("XLA_PYTHON_CLIENT_MEM_FRACTION", f"{0.9 / parallel:.2f}")
   names = [name for name, _ in cells]
   waits = {name: [s for s in SKILLS if s in names] if name in KLIMEK else [] for name in names}
-  pending, running, rows, failed = list(cells), {}, {}, []
-  signal.signal(signal.SIGTERM, lambda *_: sys.exit("error: stopped by SIGTERM"))  # `timeout`: runs the finally
+  running, rows, failed = {}, {}, []
+  previous = signal.signal(signal.SIGTERM, lambda *_: sys.exit("error: stopped by SIGTERM"))  # runs the finally
   try:
-    _schedule(pending, running, rows, failed, waits, names, extra, seeds, eval_episodes, out, parallel, env,
-              first_seed)
+    _schedule(cells, command, waits, parallel, out, env, running, rows, failed)
   finally:
     for proc, _ in running.values():  # no cell outlives the sweep
       proc.kill()
+    signal.signal(signal.SIGTERM, previous)
   if failed:
     sys.exit(f"error: cells {', '.join(failed)} did not finish (the others' cell.json are under {out})")
   return [rows[name] for name in names]
 
 
-def _schedule(pending, running, rows, failed, waits, names, extra, seeds, eval_episodes, out, parallel, env,
-              first_seed):
-  """run_cells' loop: start what is ready, collect what ended, until nothing is pending or running."""
+def _schedule(cells, command, waits, parallel, out, env, running, rows, failed):
+  """run_cells' loop: start what is ready, collect what ended, until nothing is pending or running.
+  Fills running ({name: (process, log paths)}), rows ({name: row}) and failed ([name]) in place."""
+  pending, total = list(cells), len(cells)
   while pending or running:
     ready = [c for c in pending if all(s in rows for s in waits[c[0]])]
     while ready and len(running) < parallel:
       name, overrides = ready.pop(0)
       pending.remove((name, overrides))
-      cmd = [sys.executable, os.path.abspath(__file__), "--cell", name, json.dumps(overrides + extra),
-             "--seeds", str(seeds), "--first-seed", str(first_seed), "--eval-episodes", str(eval_episodes),
-             "--out", out]
-      print(f"[{names.index(name) + 1}/{len(names)}] {name}: {' '.join(overrides)}", flush=True)
+      print(f"[{total - len(pending)}/{total}] {name}: {' '.join(overrides)}", flush=True)
       logs = [os.path.join(out, "logs", f"{name}.{ext}") for ext in ("out", "err")]  # files: a pipe could fill
       os.makedirs(os.path.dirname(logs[0]), exist_ok=True)
       with open(logs[0], "w") as o, open(logs[1], "w") as e:
-        running[name] = (subprocess.Popen(cmd, stdout=o, stderr=e, text=True, env=env), logs)
+        running[name] = (subprocess.Popen(command(name, overrides), stdout=o, stderr=e, text=True, env=env), logs)
     if not running:  # what is left waits on a cell that failed
       failed += [name for name, _ in pending]
-      break
-    time.sleep(0.5)
+      return
+    time.sleep(0.2)
     for name, (proc, logs) in list(running.items()):
       if proc.poll() is None:
         continue
@@ -195,7 +197,7 @@ def _schedule(pending, running, rows, failed, waits, names, extra, seeds, eval_e
         failed.append(name)
         continue
       rows[name] = json.loads(stdout.strip().splitlines()[-1])
-      print(f"done {name} ({len(rows)}/{len(names)})", flush=True)
+      print(f"done {name} ({len(rows)}/{total})", flush=True)
 
 
 def main(argv=None):

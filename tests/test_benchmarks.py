@@ -40,3 +40,48 @@ def test_sweep_metrics_csv_reads_like_a_training_run(tmp_path):
     rows = list(csv.DictReader(f))
   assert n == 3 and header == ["iteration", "env_steps", "episodes", "success_rate"]
   assert [float(r["episodes"]) for r in rows] == [0.0, 4.0, 8.0] and rows[-1]["env_steps"] == "300"
+
+
+def _fake_cells(log):
+  """A run_cells command whose cells log their start and end, sleep, and print a row (exit 1 if named fail*)."""
+  import sys
+
+  def command(name, overrides):
+    code = (f"import json, sys, time; log = open({str(log)!r}, 'a'); log.write('start {name}\\n'); log.flush(); "
+            f"time.sleep(0.4); log.write('end {name}\\n'); log.close(); "
+            f"sys.exit(1) if {name!r}.startswith('fail') else print(json.dumps({{'cell': {name!r}}}))")
+    return [sys.executable, "-c", code]
+  return command
+
+
+def test_sweep_runs_cells_in_parallel_and_the_klimek_manager_after_its_skills(tmp_path):
+  from benchmarks.tau_sweep import run_cells
+
+  log = tmp_path / "log"
+  cells = [(n, []) for n in ("klimek", "exp1_tau5", "klimek_reacher", "klimek_gripper", "flat_task")]
+  rows = run_cells(cells, [], 1, 1, str(tmp_path / "out"), parallel=2, command=_fake_cells(log))
+  assert [r["cell"] for r in rows] == [n for n, _ in cells]  # the order asked for, not the order finished
+  events = log.read_text().split("\n")[:-1]
+  running, most = set(), 0
+  for e in events:
+    kind, name = e.split()
+    running = running | {name} if kind == "start" else running - {name}
+    most = max(most, len(running))
+  assert most == 2  # two at once, never three
+  assert events.index("start klimek") > max(events.index("end klimek_reacher"), events.index("end klimek_gripper"))
+  assert (tmp_path / "out" / "logs" / "flat_task.out").read_text().strip() == '{"cell": "flat_task"}'
+
+
+def test_sweep_names_the_cells_that_failed_and_skips_what_waits_on_them(tmp_path):
+  import pytest
+
+  from benchmarks import tau_sweep
+
+  log = tmp_path / "log"
+  cells = [("klimek_reacher", []), ("flat_task", []), ("klimek", [])]  # the manager waits on a skill that fails
+  command = _fake_cells(log)
+  with pytest.raises(SystemExit, match="klimek_reacher, klimek did not finish"):
+    tau_sweep.run_cells(cells, [], 1, 1, str(tmp_path / "out"), parallel=3,
+                        command=lambda n, o: command("fail_reacher" if n == "klimek_reacher" else n, o))
+  text = log.read_text()
+  assert "end fail_reacher" in text and "end flat_task" in text and "start klimek" not in text
