@@ -1,11 +1,12 @@
 # On the GPU machine, after `. benchmarks/gpu_setup.sh`: issue 6's table from benchmarks/solve.py, 3 seeds x
 # the preset's 1,024 envs vmapped in one program per cell. The cell `solve` runs first and alone on the
-# card, so its wall-clock is a figure; then `solve_flat`, `solve_bias` and the trajectory of solve seed 0
+# card, so its wall-clock is a figure; then `solve_flat`, `solve_bias` and the trajectory of solve's first seed
 # (traj.npz, for hrl_mjx.render.write_media elsewhere) share the card at once, each held to a share of its
 # memory, so their steps/s are not figures (their budget is the same in steps). Everything is packed into
 # $OUT/solve_cells.tgz as each part ends, so a call cut by its time limit keeps what finished.
 #   OUT=/path LIMIT=580 bash benchmarks/gpu_solve_cells.sh      # LIMIT: the whole command's seconds
 #   OUT=/tmp/o LIMIT=900 bash benchmarks/gpu_solve_cells.sh --quick   # CPU smoke (arguments go to solve.py)
+#   OUT=/path LIMIT=280 bash benchmarks/gpu_solve_cells.sh --seeds 2 --first-seed 1   # seeds 1 and 2 only
 # SWEEP="ARGS" also runs benchmarks/tau_sweep.py --seeds 3 --parallel 3 ARGS (e.g. "--taus 10 20 --no-baselines")
 # beside the second part, into sweep/ of the archive (issue 4; as shared, their steps/s are not figures either).
 set -u
@@ -21,10 +22,10 @@ cell() {  # cell NAME MEMORY_FRACTION [solve.py args]
   tail -n 3 $S/$name.log; cat $S/$name/$name/cell.json 2>/dev/null; echo; pack
 }
 traj() {
-  local L=$(left 10); [ $L -gt 45 ] && [ -d $S/solve/solve/0/checkpoints ] || return
+  local L=$(left 10) d=$(ls -d $S/solve/solve/*/checkpoints 2>/dev/null | head -n 1); [ $L -gt 45 ] && [ -n "$d" ] || return
   XLA_PYTHON_CLIENT_MEM_FRACTION=0.1 timeout $L python3 -c "
 import numpy as np; from hrl_mjx.render import trajectory
-env,q,v,a,s = trajectory('$S/solve/solve/0', 4)
+env,q,v,a,s = trajectory('${d%/checkpoints}', 4)
 np.savez_compressed('$S/traj.npz', s_qpos=q, s_qvel=v, s_alpha=a, s_step=s)" > $S/traj.log 2>&1
   echo "== traj rc $? t=$(el)"; pack
 }

@@ -35,6 +35,7 @@ CELLS = {
 def main(argv=None):
   p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
   p.add_argument("--seeds", type=int, default=3)
+  p.add_argument("--first-seed", type=int, default=0, help="seeds are first-seed .. first-seed + seeds - 1")
   p.add_argument("--steps", type=int, default=None, help="env steps per seed (default: experiment=solve's total_steps)")
   p.add_argument("--eval-episodes", type=int, default=1024)
   p.add_argument("--only", nargs="+", choices=list(CELLS), help="run only these cells")
@@ -47,7 +48,7 @@ def main(argv=None):
   quick = QUICK + ["bias_after=20"] if args.quick else []  # the bias inside the quick 40-step episodes
   extra = quick + args.overrides + ([f"total_steps={args.steps}"] if args.steps is not None else [])
   cells = [(name, o) for name, o in CELLS.items() if not args.only or name in args.only]
-  rows = run_cells(cells, extra, args.seeds, args.eval_episodes, args.out)
+  rows = run_cells(cells, extra, args.seeds, args.eval_episodes, args.out, first_seed=args.first_seed)
   for r in rows:
     r["train_incl_compile_s"] = round(r["compile_s"] + r["train_s"], 1)
   meta = {"steps": args.steps, "overrides": args.overrides, "eval_episodes": args.eval_episodes}
