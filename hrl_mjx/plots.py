@@ -3,8 +3,9 @@ last evaluation episode; and a table of final figures for comparing settings.
 
     python -m hrl_mjx.plots RUN_DIR [RUN_DIR ...] --out DIR
 
-Several folders (or one multirun folder, RUN_DIR/0, RUN_DIR/1, ...) are taken as seeds of one setting:
-a mean line with a min/max (or std) band; `--compare` draws one line per folder instead.
+Several run folders (or one multirun folder, RUN_DIR/0, RUN_DIR/1, ...) are taken as seeds of one setting:
+a mean line with a min/max (or std) band. Several multirun folders (a sweep's cells, OUT/exp1_tau5
+OUT/exp1_tau10 ...) are one setting each, labelled by folder name. `--compare` draws one line per run.
 In Python, `runs` is a folder, a list of folders (seeds of one setting) or a dict {label: folder or list}.
 """
 
@@ -82,6 +83,12 @@ def config_labels(runs: list[str]) -> list[str]:
   differ = [k for k in keys if len({repr(c[k]) for c in cfgs}) > 1]
   labels = [" ".join(f"{k}={c.get(k)}" for k in differ) for c in cfgs]
   return labels if all(labels) and len(set(labels)) == len(labels) else [os.path.normpath(r) for r in runs]
+
+
+def folder_labels(paths: list[str]) -> list[str]:
+  """Labels for the folders `paths`: their last names where those differ, else their whole paths."""
+  names = [os.path.basename(os.path.normpath(p)) for p in paths]
+  return names if len(set(names)) == len(names) else [os.path.normpath(p) for p in paths]
 
 
 def _groups(runs: Runs) -> dict[str, list[str]]:
@@ -223,7 +230,8 @@ def format_table(rows: list[dict]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
   parser = argparse.ArgumentParser(prog="python -m hrl_mjx.plots", description=__doc__.split("\n\n")[0])
-  parser.add_argument("runs", nargs="+", metavar="RUN_DIR", help="run folders, or multirun folders of runs")
+  parser.add_argument("runs", nargs="+", metavar="RUN_DIR",
+                      help="run folders (seeds of one setting), or multirun folders of runs (one setting each)")
   parser.add_argument("--out", help="folder for the PNGs (default: FIRST_RUN_DIR/plots)")
   parser.add_argument("--band", choices=BANDS, default="minmax", help="band over seeds: min/max or mean +- std")
   parser.add_argument("--compare", action="store_true", help="one line per run, labelled by the settings that differ")
@@ -237,7 +245,12 @@ def main(argv: list[str] | None = None) -> int:
   if os.path.exists(out) and not os.path.isdir(out):
     print(f"error: --out {out!r} is a file, must be a folder", file=sys.stderr)
     return 2
-  groups = dict(zip(config_labels(runs), runs)) if args.compare else runs
+  if args.compare:
+    groups = dict(zip(config_labels(runs), runs))
+  elif len(args.runs) > 1 and not any(os.path.isfile(os.path.join(r, "metrics.csv")) for r in args.runs):
+    groups = dict(zip(folder_labels(args.runs), args.runs))  # several multirun folders: several settings
+  else:
+    groups = runs
   written = [os.path.join(out, "return.png"), os.path.join(out, "alpha_training.png")]
   plot_return(groups, written[0], band=args.band)
   plot_alpha_training(groups, written[1])

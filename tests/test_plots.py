@@ -132,3 +132,19 @@ def test_cli_bad_run_dir_exit_2_nothing_written(tmp_path):
   lines = proc.stderr.strip().splitlines()
   assert proc.returncode == 2 and len(lines) == 1 and "metrics.csv" in lines[0]
   assert not (tmp_path / "o").exists()
+
+
+def test_cli_several_multirun_folders_are_several_settings(tmp_path):
+  """A sweep's cells, each a multirun folder of seeds, get one row (and one band) each, named by folder."""
+  for cell, base in (("exp1_tau5", 1.0), ("exp1_tau10", 10.0)):
+    for seed in (0, 1):
+      write_run(tmp_path / cell / str(seed), [base + seed] * 4, [0.5] * 4)
+  args = [str(tmp_path / "exp1_tau5"), str(tmp_path / "exp1_tau10"), "--out", str(tmp_path / "figs")]
+  proc = subprocess.run([sys.executable, "-m", "hrl_mjx.plots", *args], cwd=ROOT, capture_output=True, text=True, timeout=120)
+  assert proc.returncode == 0, proc.stderr
+  rows = [line.split("|")[1:4] for line in proc.stdout.splitlines() if line.startswith("| exp1")]
+  assert [[c.strip() for c in r] for r in rows] == [["exp1_tau5", "2", "6400"], ["exp1_tau10", "2", "6400"]]
+  seeds_given_one_by_one = [str(tmp_path / "exp1_tau5" / "0"), str(tmp_path / "exp1_tau5" / "1")]
+  proc = subprocess.run([sys.executable, "-m", "hrl_mjx.plots", *seeds_given_one_by_one, "--out", str(tmp_path / "f2")],
+                        cwd=ROOT, capture_output=True, text=True, timeout=120)
+  assert proc.returncode == 0 and "|  | 2 | 6400 |" in proc.stdout  # run folders stay seeds of one setting
