@@ -171,6 +171,15 @@ def plot_alpha_training(runs: Runs, out=None, ax=None, title: str = "Manager's a
   return _finish(fig, ax, out, legend=True)
 
 
+def _seed(run: str) -> str:
+  """The seed in run/config.yaml, else the folder's name (a multirun's job number)."""
+  from omegaconf import OmegaConf
+
+  path = os.path.join(run, "config.yaml")
+  seed = OmegaConf.load(path).get("seed") if os.path.isfile(path) else None
+  return str(seed) if seed is not None else os.path.basename(os.path.normpath(run))
+
+
 def plot_alpha_eval(runs: Runs, out=None, episode: int | None = None, ax=None,
                     title: str = "alpha in the last evaluation episode") -> Figure:
   """alpha over the steps of one evaluation episode (eval/alpha_trace.csv), one line per run that has one."""
@@ -179,7 +188,7 @@ def plot_alpha_eval(runs: Runs, out=None, episode: int | None = None, ax=None,
   drawn = 0
   for label, members in groups.items():
     members = [r for r in members if os.path.isfile(os.path.join(r, "eval", "alpha_trace.csv"))]
-    names = config_labels(members) if len(members) > 1 else [""] * len(members)
+    names = [f"seed {_seed(r)}" for r in members] if len(members) > 1 else [""] * len(members)
     for run, name in zip(members, names):
       t, alpha = read_alpha_trace(run, episode)
       ax.step(t, alpha, where="post", label=" ".join(s for s in (label, name) if s) or None)

@@ -148,3 +148,10 @@ def test_cli_several_multirun_folders_are_several_settings(tmp_path):
   proc = subprocess.run([sys.executable, "-m", "hrl_mjx.plots", *seeds_given_one_by_one, "--out", str(tmp_path / "f2")],
                         cwd=ROOT, capture_output=True, text=True, timeout=120)
   assert proc.returncode == 0 and "|  | 2 | 6400 |" in proc.stdout  # run folders stay seeds of one setting
+
+
+def test_alpha_eval_names_each_seed_of_a_setting(tmp_path):
+  a = write_run(tmp_path / "cell" / "0", [1.0] * 4, [0.5] * 4, trace={0: [0.9, 0.1]})
+  b = write_run(tmp_path / "cell" / "1", [3.0] * 4, [0.5] * 4, trace={0: [0.8, 0.2]})
+  legend = plots.plot_alpha_eval({"exp1": [a, b]}).axes[0].get_legend()
+  assert [t.get_text() for t in legend.get_texts()] == ["exp1 seed 1", "exp1 seed 3"]  # config seeds, not folders
