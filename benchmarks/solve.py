@@ -23,7 +23,7 @@ import sys
 
 sys.path.insert(0, os.path.dirname(__file__))
 from common import report  # noqa: E402
-from tau_sweep import QUICK, run_cells  # noqa: E402
+from tau_sweep import QUICK, check_counts, run_cells  # noqa: E402
 
 CELLS = {
     "solve": ["experiment=solve"],
@@ -48,6 +48,7 @@ def main(argv=None):
   quick = QUICK + ["bias_after=20"] if args.quick else []  # the bias inside the quick 40-step episodes
   extra = quick + args.overrides + ([f"total_steps={args.steps}"] if args.steps is not None else [])
   cells = [(name, o) for name, o in CELLS.items() if not args.only or name in args.only]
+  check_counts(args)
   rows = run_cells(cells, extra, args.seeds, args.eval_episodes, args.out, first_seed=args.first_seed)
   for r in rows:
     r["train_incl_compile_s"] = round(r["compile_s"] + r["train_s"], 1)

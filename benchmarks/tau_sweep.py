@@ -200,6 +200,14 @@ def _schedule(cells, command, waits, parallel, out, env, running, rows, failed):
       print(f"done {name} ({len(rows)}/{total})", flush=True)
 
 
+def check_counts(args) -> None:
+  """Exit with one line (code 1, before anything runs) for a --seeds, --first-seed or --parallel out of range."""
+  for key, low in (("seeds", 1), ("first_seed", 0), ("parallel", 1)):
+    value = getattr(args, key, low)
+    if value < low:
+      sys.exit(f"error: --{key.replace('_', '-')} {value}: allowed are integers >= {low}")
+
+
 def main(argv=None):
   p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
   p.add_argument("--taus", type=int, nargs="+", default=[5, 10, 20])
@@ -233,9 +241,7 @@ def main(argv=None):
     if unknown:
       sys.exit(f"error: --only {unknown[0]!r} is not a cell: cells are {', '.join(name for name, _ in cells)}")
     cells = [(name, o) for name, o in cells if name in args.only]
-  for key, value, low in (("--parallel", args.parallel, 1), ("--seeds", args.seeds, 1), ("--first-seed", args.first_seed, 0)):
-    if value < low:
-      sys.exit(f"error: {key} {value}: allowed are integers >= {low}")
+  check_counts(args)
   rows = run_cells(cells, extra, args.seeds, args.eval_episodes, args.out, args.parallel, args.first_seed)
   meta = {"steps": args.steps, "overrides": args.overrides, "parallel": args.parallel}
   path = report("tau_sweep", rows, os.path.join(args.out, "summary.json"), quick=args.quick, **meta)

@@ -5,6 +5,8 @@ Its brax row is also our brax compatibility check: brax's own ppo.train trains G
 
 import json
 
+import pytest
+
 from benchmarks import throughput
 
 
@@ -85,3 +87,16 @@ def test_sweep_names_the_cells_that_failed_and_skips_what_waits_on_them(tmp_path
                         command=lambda n, o: command("fail_reacher" if n == "klimek_reacher" else n, o))
   text = log.read_text()
   assert "end fail_reacher" in text and "end flat_task" in text and "start klimek" not in text
+
+
+@pytest.mark.parametrize("script,argv,message", [
+    ("tau_sweep", ["--parallel", "0"], "--parallel 0: allowed are integers >= 1"),
+    ("tau_sweep", ["--seeds", "0"], "--seeds 0: allowed are integers >= 1"),
+    ("solve", ["--first-seed", "-1"], "--first-seed -1: allowed are integers >= 0")])
+def test_sweeps_refuse_bad_counts_before_running_anything(tmp_path, script, argv, message):
+  import importlib
+
+  main = importlib.import_module(f"benchmarks.{script}").main
+  with pytest.raises(SystemExit, match=message):
+    main([*argv, "--out", str(tmp_path / "out")])
+  assert not (tmp_path / "out").exists()
