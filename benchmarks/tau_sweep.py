@@ -155,49 +155,64 @@ def run_cells(cells: list[tuple[str, list[str]]], extra: list[str], seeds: int, 
     env.setdefault("XLA_PYTHON_CLIENT_MEM_FRACTION", f"{0.9 / parallel:.2f}")
   names = [name for name, _ in cells]
   waits = {name: [s for s in SKILLS if s in names] if name in KLIMEK else [] for name in names}
-  running, rows, failed = {}, {}, []
+  sweep = _Scheduler(command, waits, parallel, out, env)
   previous = signal.signal(signal.SIGTERM, lambda *_: sys.exit("error: stopped by SIGTERM"))  # runs the finally
   try:
-    _schedule(cells, command, waits, parallel, out, env, running, rows, failed)
+    sweep.run(cells)
   finally:
-    for proc, _ in running.values():  # no cell outlives the sweep
-      proc.kill()
+    sweep.kill()  # no cell outlives the sweep
     signal.signal(signal.SIGTERM, previous)
-  if failed:
-    sys.exit(f"error: cells {', '.join(failed)} did not finish (the others' cell.json are under {out})")
-  return [rows[name] for name in names]
+  if sweep.failed:
+    sys.exit(f"error: cells {', '.join(sweep.failed)} did not finish (the others' cell.json are under {out})")
+  return [sweep.rows[name] for name in names]
 
 
-def _schedule(cells, command, waits, parallel, out, env, running, rows, failed):
-  """run_cells' loop: start what is ready, collect what ended, until nothing is pending or running.
-  Fills running ({name: (process, log paths)}), rows ({name: row}) and failed ([name]) in place."""
-  pending, total = list(cells), len(cells)
-  while pending or running:
-    ready = [c for c in pending if all(s in rows for s in waits[c[0]])]
-    while ready and len(running) < parallel:
-      name, overrides = ready.pop(0)
-      pending.remove((name, overrides))
-      print(f"[{total - len(pending)}/{total}] {name}: {' '.join(overrides)}", flush=True)
-      logs = [os.path.join(out, "logs", f"{name}.{ext}") for ext in ("out", "err")]  # files: a pipe could fill
-      os.makedirs(os.path.dirname(logs[0]), exist_ok=True)
-      with open(logs[0], "w") as o, open(logs[1], "w") as e:
-        running[name] = (subprocess.Popen(command(name, overrides), stdout=o, stderr=e, text=True, env=env), logs)
-    if not running:  # what is left waits on a cell that failed
-      failed += [name for name, _ in pending]
+class _Scheduler:
+  """run_cells' processes: `running` ({name: (process, log paths)}), the rows of those that ended well
+  ({name: row}) and the names of those that failed or could not start."""
+
+  def __init__(self, command, waits, parallel, out, env):
+    self.command, self.waits, self.parallel, self.out, self.env = command, waits, parallel, out, env
+    self.running, self.rows, self.failed = {}, {}, []
+
+  def run(self, cells):
+    """Start what is ready, collect what ended, until nothing is pending or running."""
+    pending, total = list(cells), len(cells)
+    while pending or self.running:
+      ready = [c for c in pending if all(s in self.rows for s in self.waits[c[0]])]
+      while ready and len(self.running) < self.parallel:
+        name, overrides = ready.pop(0)
+        pending.remove((name, overrides))
+        print(f"[{total - len(pending)}/{total}] {name}: {' '.join(overrides)}", flush=True)
+        self.start(name, overrides)
+      if not self.running:  # what is left waits on a cell that failed
+        self.failed += [name for name, _ in pending]
+        return
+      time.sleep(0.2)
+      for name in [n for n, (proc, _) in self.running.items() if proc.poll() is not None]:
+        self.collect(name, total)
+
+  def start(self, name, overrides):
+    logs = [os.path.join(self.out, "logs", f"{name}.{ext}") for ext in ("out", "err")]  # files: a pipe could fill
+    os.makedirs(os.path.dirname(logs[0]), exist_ok=True)
+    with open(logs[0], "w") as o, open(logs[1], "w") as e:
+      proc = subprocess.Popen(self.command(name, overrides), stdout=o, stderr=e, text=True, env=self.env)
+    self.running[name] = (proc, logs)
+
+  def collect(self, name, total):
+    proc, logs = self.running.pop(name)
+    with open(logs[0]) as o, open(logs[1]) as e:
+      stdout, stderr = o.read(), e.read()
+    if proc.returncode != 0:
+      print(f"error: cell {name} failed (exit {proc.returncode}):\n{stderr[-3000:]}", file=sys.stderr, flush=True)
+      self.failed.append(name)
       return
-    time.sleep(0.2)
-    for name, (proc, logs) in list(running.items()):
-      if proc.poll() is None:
-        continue
-      del running[name]
-      with open(logs[0]) as o, open(logs[1]) as e:
-        stdout, stderr = o.read(), e.read()
-      if proc.returncode != 0:
-        print(f"error: cell {name} failed (exit {proc.returncode}):\n{stderr[-3000:]}", file=sys.stderr, flush=True)
-        failed.append(name)
-        continue
-      rows[name] = json.loads(stdout.strip().splitlines()[-1])
-      print(f"done {name} ({len(rows)}/{total})", flush=True)
+    self.rows[name] = json.loads(stdout.strip().splitlines()[-1])
+    print(f"done {name} ({len(self.rows)}/{total})", flush=True)
+
+  def kill(self):
+    for proc, _ in self.running.values():
+      proc.kill()
 
 
 def check_counts(args) -> None:
