@@ -38,13 +38,15 @@ def timed(fn, *args):
   return out, time.perf_counter() - start
 
 
-def report(name: str, rows: list[dict], out: str | None = None, **meta) -> str:
-  """Print rows as a table and write them, with the device, date and commit, as JSON."""
-  keys = list(rows[0])
-  widths = [max(len(k), *(len(_fmt(r[k])) for r in rows)) for k in keys]
+def report(name: str, rows: list[dict], out: str | None = None, table: list[dict] | None = None, **meta) -> str:
+  """Print rows (or `table`, the same rows put for reading) as a table and write rows, with the device,
+  date and commit, as JSON."""
+  table = table or rows
+  keys = list(table[0])
+  widths = [max(len(k), *(len(_fmt(r[k])) for r in table)) for k in keys]
   print(" | ".join(k.rjust(w) for k, w in zip(keys, widths)))
   print("-+-".join("-" * w for w in widths))
-  for r in rows:
+  for r in table:
     print(" | ".join(_fmt(r[k]).rjust(w) for k, w in zip(keys, widths)))
   record = {"benchmark": name, "device": device_name(), "jax": jax.__version__, "commit": START_COMMIT,
             "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),

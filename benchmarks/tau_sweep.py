@@ -4,6 +4,7 @@
     python benchmarks/tau_sweep.py --seeds 4                      # the paper's budget: 2M steps, 500-step episodes
     python benchmarks/tau_sweep.py --seeds 4 --steps 20000000     # the long budget
     python3 benchmarks/tau_sweep.py --seeds 3 --parallel 4        # GPU: four cells at once share the card
+    python benchmarks/tau_sweep.py --summarize A B --out C        # one table over the seeds in sweeps A and B
 
 Cells: experiment 1 (plain alpha) and experiment 2 (biased alpha, b = 0.5, N = 100) at every tau, and
 the baselines once (flat PPO on the task reward, on a fixed blend alpha = 0.5 and on a linear
@@ -215,6 +216,54 @@ class _Scheduler:
       proc.kill()
 
 
+def summarize_folders(dirs: list[str], last: int = 10) -> list[dict]:
+  """One row per cell over every seed folder DIR/<cell>/<seed> (with eval/summary.json) of all `dirs`, in
+  the order first met: the mean and sd over seeds of FIELDS, of the hand-object distance at the end of the
+  evaluation episodes, and of the training return (the mean of metrics.csv's last `last` finite
+  episode_return values). A seed found in two dirs is refused: the table would count it twice."""
+  import numpy as np
+
+  seeds: dict[str, dict[int, str]] = {}
+  for d in dirs:
+    if not os.path.isdir(d):
+      sys.exit(f"error: --summarize {d!r} is not a folder")
+    for cell in sorted(os.listdir(d)):
+      for seed in sorted(os.listdir(os.path.join(d, cell))) if os.path.isdir(os.path.join(d, cell)) else []:
+        folder = os.path.join(d, cell, seed)
+        if not (seed.isdigit() and os.path.isfile(os.path.join(folder, "eval", "summary.json"))):
+          continue
+        if int(seed) in seeds.setdefault(cell, {}):
+          sys.exit(f"error: --summarize: seed {seed} of {cell} is in {seeds[cell][int(seed)]} and {folder}")
+        seeds[cell][int(seed)] = folder
+  if not seeds:
+    sys.exit(f"error: --summarize: no DIR/<cell>/<seed>/eval/summary.json under {', '.join(dirs)}")
+  rows = []
+  for cell, found in seeds.items():
+    evals, train = [], []
+    for seed in sorted(found):
+      with open(os.path.join(found[seed], "eval", "summary.json")) as f:
+        evals.append(json.load(f))
+      with open(os.path.join(found[seed], "metrics.csv")) as f:
+        ret = [float(r["episode_return"]) for r in csv.DictReader(f) if r["episode_return"] not in ("", "nan")]
+      train.append(float(np.mean(ret[-last:])) if ret else float("nan"))
+    row = {"cell": cell, "seeds": " ".join(map(str, sorted(found)))}
+    for k, vals in [(k, [e[k] for e in evals]) for k in FIELDS + ("final_hand_object_dist",)] + [("train_return", train)]:
+      row[k], row[k + "_sd"] = round(float(np.mean(vals)), 3), round(float(np.std(vals)), 3)
+    rows.append(row)
+  return rows
+
+
+def readable(row: dict) -> dict:
+  """A summarize_folders row as 'mean +- sd' strings: rates in %, the distance in cm, alpha to 2 decimals."""
+  def pm(k, scale=1.0, digits=1):
+    return f"{row[k] * scale:.{digits}f} +- {row[k + '_sd'] * scale:.{digits}f}"
+  return {"cell": row["cell"], "seeds": row["seeds"], "eval return": pm("episode_return"),
+          "hand-object cm": pm("final_hand_object_dist", 100),
+          **{k.split("_")[0]: pm(k, 100) for k in ("reached_rate", "grasped_rate", "lifted_rate", "success_rate")},
+          "alpha start": pm("alpha_start", digits=2), "alpha end": pm("alpha_end", digits=2),
+          "train return": pm("train_return")}
+
+
 def check_counts(args) -> None:
   """Exit with one line (code 1, before anything runs) for a --seeds, --first-seed or --parallel out of range."""
   for key, low in (("seeds", 1), ("first_seed", 0), ("parallel", 1)):
@@ -236,6 +285,8 @@ def main(argv=None):
   p.add_argument("--quick", action="store_true", help="tiny sizes for a CPU smoke run")
   p.add_argument("--out", default="runs/tau_sweep")
   p.add_argument("--parallel", type=int, default=1, help="cells run at once, each in its own process (GPU: they share the card)")
+  p.add_argument("--summarize", nargs="+", metavar="DIR", help="train nothing: one table over the seed folders "
+                 "DIR/<cell>/<seed> of these sweeps' --out folders (seeds of a cell pooled across them), to --out/summary.json")
   p.add_argument("--cell", nargs=2, metavar=("NAME", "OVERRIDES_JSON"), help=argparse.SUPPRESS)
   p.add_argument("overrides", nargs="*", help="extra config overrides for every cell, e.g. envs=1024")
   args = p.parse_args(argv)
@@ -243,6 +294,10 @@ def main(argv=None):
     row = run_cell(args.cell[0], json.loads(args.cell[1]), args.seeds, args.eval_episodes, args.out, args.first_seed)
     print(json.dumps(row))
     return [row]
+  if args.summarize:
+    rows = summarize_folders(args.summarize)
+    return rows, report("tau_sweep_summary", rows, os.path.join(args.out, "summary.json"),
+                        table=[readable(r) for r in rows], folders=args.summarize)
   if args.quick:
     args.taus, args.seeds, args.steps, args.eval_episodes = [5, 10], 2, 1280, 8
     args.baseline_tau = 10

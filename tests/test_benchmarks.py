@@ -100,3 +100,38 @@ def test_sweeps_refuse_bad_counts_before_running_anything(tmp_path, script, argv
   with pytest.raises(SystemExit, match=message):
     main([*argv, "--out", str(tmp_path / "out")])
   assert not (tmp_path / "out").exists()
+
+
+def _seed_folder(root, cell, seed, ret, train_returns, alpha_end=0.5):
+  folder = root / cell / str(seed)
+  (folder / "eval").mkdir(parents=True)
+  summary = {"episode_return": ret, "success_rate": 0.0, "reached_rate": 0.1, "grasped_rate": 0.0,
+             "lifted_rate": 0.0, "alpha_start": 0.9, "alpha_end": alpha_end, "final_hand_object_dist": 0.1}
+  (folder / "eval" / "summary.json").write_text(json.dumps(summary))
+  lines = ["iteration,episode_return"] + [f"{i},{r}" for i, r in enumerate(train_returns)]
+  (folder / "metrics.csv").write_text("\n".join(lines) + "\n")
+
+
+def test_sweep_summary_pools_the_seeds_of_a_cell_across_sweeps(tmp_path):
+  """--summarize: seeds of one cell from two sweeps' folders make one row; the training return is the mean
+  of the last 10 finished episodes' returns (NaN rows skipped); a seed present twice is refused."""
+  from benchmarks import tau_sweep
+
+  a, b = tmp_path / "a", tmp_path / "b"
+  _seed_folder(a, "exp1_tau10", 0, 100.0, [0.0] * 5 + [10.0] * 10, alpha_end=0.2)
+  _seed_folder(b, "exp1_tau10", 1, 110.0, ["nan"] + [20.0] * 10 + ["nan"], alpha_end=0.4)
+  _seed_folder(b, "flat_task", 1, 50.0, [5.0])
+  (b / "exp1_tau10" / "logs").mkdir()  # not a seed folder
+  rows, path = tau_sweep.main(["--summarize", str(a), str(b), "--out", str(tmp_path / "sum")])
+  by = {r["cell"]: r for r in rows}
+  assert set(by) == {"exp1_tau10", "flat_task"} and by["exp1_tau10"]["seeds"] == "0 1"
+  assert by["exp1_tau10"]["episode_return"] == 105.0 and by["exp1_tau10"]["episode_return_sd"] == 5.0
+  assert by["exp1_tau10"]["alpha_end"] == 0.3 and by["exp1_tau10"]["train_return"] == 15.0
+  assert by["flat_task"]["seeds"] == "1" and by["flat_task"]["train_return_sd"] == 0.0
+  assert tau_sweep.readable(by["exp1_tau10"])["reached"] == "10.0 +- 0.0"
+  assert json.loads(open(path).read())["rows"] == rows
+  _seed_folder(tmp_path / "c", "flat_task", 1, 60.0, [5.0])
+  with pytest.raises(SystemExit, match="seed 1 of flat_task is in .* and "):
+    tau_sweep.main(["--summarize", str(b), str(tmp_path / "c"), "--out", str(tmp_path / "sum2")])
+  with pytest.raises(SystemExit, match="is not a folder"):
+    tau_sweep.main(["--summarize", str(tmp_path / "missing"), "--out", str(tmp_path / "sum3")])
