@@ -226,6 +226,8 @@ def summarize_folders(dirs: list[str], last: int = 10) -> list[dict]:
   episode_return values). A seed found in two dirs is refused: the table would count it twice."""
   import numpy as np
 
+  from hrl_mjx.plots import read_metrics
+
   seeds: dict[str, dict[int, str]] = {}
   for d in dirs:
     if not os.path.isdir(d):
@@ -246,9 +248,9 @@ def summarize_folders(dirs: list[str], last: int = 10) -> list[dict]:
     for seed in sorted(found):
       with open(os.path.join(found[seed], "eval", "summary.json")) as f:
         evals.append(json.load(f))
-      with open(os.path.join(found[seed], "metrics.csv")) as f:
-        ret = [float(r["episode_return"]) for r in csv.DictReader(f) if r["episode_return"] not in ("", "nan")]
-      train.append(float(np.mean(ret[-last:])) if ret else float("nan"))
+      ret = read_metrics(found[seed])["episode_return"]
+      ret = ret[np.isfinite(ret)][-last:]
+      train.append(float(ret.mean()) if ret.size else float("nan"))
     row = {"cell": cell, "seeds": " ".join(map(str, sorted(found)))}
     for k, vals in [(k, [e[k] for e in evals]) for k in FIELDS + ("final_hand_object_dist",)] + [("train_return", train)]:
       row[k], row[k + "_sd"] = round(float(np.mean(vals)), 3), round(float(np.std(vals)), 3)
