@@ -90,11 +90,10 @@ def run_cell(name: str, overrides: list[str], seeds: int, eval_episodes: int, ou
   train_cfg, env_cfg = build_configs(cfg)
   trainer = make_trainer(GraspEnv(env_cfg), train_cfg)
   ids = range(first_seed, first_seed + seeds)
-  keys = jax.numpy.stack([jax.random.PRNGKey(s) for s in ids])  # seed s = the CLI's seed=s
   # One seed at a time: a vmapped init runs batched QRs (the orthogonal initialiser) whose LAPACK kernels,
   # on a 2-core CPU, each waited on XLA's thread pool for chunks only the other could run, and hung (gdb).
   init = jax.jit(trainer.init)
-  states = jax.tree.map(lambda *x: jax.numpy.stack(x), *[init(k) for k in keys])
+  states = jax.tree.map(lambda *x: jax.numpy.stack(x), *[init(jax.random.PRNGKey(s)) for s in ids])  # seed s = the CLI's seed=s
   if train_cfg.frozen_skills:
     skills = [{k: load_skill(skill_dir(out, k, s)).params for k in ("reacher", "gripper")}
               for s in ids]
