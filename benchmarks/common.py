@@ -60,4 +60,6 @@ def report(name: str, rows: list[dict], out: str | None = None, table: list[dict
 
 
 def _fmt(v) -> str:
-  return f"{v:,.1f}" if isinstance(v, float) else str(v)
+  if isinstance(v, float):  # a small non-zero figure (a difference, a rate) keeps its digits
+    return f"{v:,.1f}" if v == 0 or abs(v) >= 0.05 else f"{v:.3g}"
+  return str(v)

@@ -1,7 +1,8 @@
 # On the GPU machine, after `. benchmarks/gpu_setup.sh`: issue 5's and issue 8's figures in one call, one
 # script at a time, each given what is left of LIMIT, each writing its JSON and log straight into $OUT:
 #   thr      throughput.py at 4,096 envs: raw env.step, hierarchical, flat and brax ppo.train, one process
-#   det      the hierarchical row again under XLA_FLAGS=--xla_gpu_deterministic_ops=true (issue 8's cost)
+#   det      the hierarchical row again under XLA_FLAGS=--xla_gpu_deterministic_ops=true (issue 8's cost);
+#            both hierarchical rows' repeat_max_diff: the same seed twice in one process, without and with the flag
 #   envs     env_throughput.py from 512 to 32,768 envs (where the physics stops scaling)
 #   levers   levers.py at 4,096 envs (solver settings, with the scripted grasp as a physics check)
 #   OUT=/path LIMIT=570 bash benchmarks/gpu_perf.sh [step ...]     # default: all four, in this order

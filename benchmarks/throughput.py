@@ -18,6 +18,7 @@ import sys
 import time
 
 import jax
+import numpy as np
 
 sys.path.insert(0, os.path.dirname(__file__))
 import brax_compat  # noqa: E402
@@ -29,10 +30,20 @@ from hrl_mjx.envs import GraspEnv  # noqa: E402
 from hrl_mjx.trainer import make_trainer  # noqa: E402
 
 
+def max_difference(a, b) -> float:
+  """Largest absolute difference between two pytrees of the same structure (RNG keys as their data)."""
+  def data(x):
+    return np.asarray(jax.random.key_data(x) if jax.dtypes.issubdtype(x.dtype, jax.dtypes.prng_key) else x, np.float64)
+  return max(float(np.max(np.abs(data(x) - data(y)), initial=0.0)) for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)))
+
+
 def measure_ours(env, cfg: TrainConfig, iters: int) -> dict:
-  """Steps/s of our jitted training iteration (mean over `iters` after the compiling call)."""
+  """Steps/s of our jitted training iteration (mean over `iters` after the compiling call); then the same
+  1 + iters iterations again from the same seed, in the same process: `repeat_max_diff` is the largest
+  difference between the two final states (params, optimisers, normaliser, envs, RNG), 0 if bit for bit."""
   trainer = make_trainer(env, cfg)
-  state = jax.jit(trainer.init)(jax.random.PRNGKey(0))
+  init = jax.jit(trainer.init)
+  state = init(jax.random.PRNGKey(0))
   iteration = jax.jit(trainer.iteration, donate_argnums=0)
   (state, _), first = timed(iteration, state)
   total = 0.0
@@ -40,8 +51,11 @@ def measure_ours(env, cfg: TrainConfig, iters: int) -> dict:
     (state, _), dt = timed(iteration, state)
     total += dt
   per_iter = total / iters
+  again = init(jax.random.PRNGKey(0))
+  for _ in range(1 + iters):
+    again, _ = iteration(again)
   return {"compile_s": round(first - per_iter, 2), "iter_s": round(per_iter, 4),
-          "steps_per_s": round(cfg.steps_per_iter / per_iter, 1)}
+          "steps_per_s": round(cfg.steps_per_iter / per_iter, 1), "repeat_max_diff": max_difference(state, again)}
 
 
 def measure_brax(env, cfg: TrainConfig, iters: int) -> dict:
@@ -114,6 +128,7 @@ def main(argv=None):
           row["vs_" + ref.split()[0]] = round(r["steps_per_s"] / found[ref]["steps_per_s"], 3)
         else:
           row["vs_" + ref.split()[0]] = None
+      row.setdefault("repeat_max_diff", None)  # measured for our trainers only
       rows.append(row)
   report("throughput", rows, args.out, tau=args.tau, windows=args.windows, minibatches=args.minibatches,
          epochs=args.epochs, hidden=args.hidden, episode_length=args.episode_length)

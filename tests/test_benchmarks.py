@@ -22,8 +22,19 @@ def test_throughput_quick_compares_all_trainers(tmp_path):
     assert by[name]["vs_raw"] == round(by[name]["steps_per_s"] / by["raw env.step"]["steps_per_s"], 3)
     assert by[name]["vs_brax"] == round(by[name]["steps_per_s"] / by["brax ppo.train"]["steps_per_s"], 3)
   assert by["raw env.step"]["vs_raw"] is None and by["brax ppo.train"]["vs_brax"] is None
+  assert by["hierarchical"]["repeat_max_diff"] == 0.0  # the same seed twice on CPU: bit for bit
   record = json.loads(out.read_text())
   assert record["benchmark"] == "throughput" and record["rows"] == rows and record["device"]
+
+
+def test_max_difference_sees_one_changed_leaf():
+  import jax
+  import jax.numpy as jnp
+
+  a = {"w": jnp.zeros(3), "key": jax.random.key(0), "n": jnp.int32(4)}
+  assert throughput.max_difference(a, a) == 0.0
+  assert throughput.max_difference(a, {**a, "w": jnp.array([0.0, 0.5, 0.0])}) == 0.5
+  assert throughput.max_difference(a, {**a, "key": jax.random.key(1)}) > 0
 
 
 def test_sweep_metrics_csv_reads_like_a_training_run(tmp_path):
