@@ -218,11 +218,24 @@ class _Scheduler:
       proc.kill()
 
 
+def pays_alpha(folder: str) -> bool:
+  """Whether the run in `folder` is paid with a blend of the sub-task rewards (its alpha means something):
+  every run but flat PPO on the task reward, whose evaluation reports a stand-in alpha of 0.5."""
+  path = os.path.join(folder, "config.yaml")
+  if not os.path.isfile(path):
+    return True
+  from omegaconf import OmegaConf
+
+  cfg = OmegaConf.load(path)
+  return not (cfg.get("mode") == "flat" and cfg.get("flat_reward") == "task")
+
+
 def summarize_folders(dirs: list[str], last: int = 10) -> list[dict]:
   """One row per cell over every seed folder DIR/<cell>/<seed> (with eval/summary.json) of all `dirs`, in
   the order first met: the mean and sd over seeds of FIELDS, of the hand-object distance at the end of the
   evaluation episodes, and of the training return (the mean of metrics.csv's last `last` finite
-  episode_return values). A seed found in two dirs is refused: the table would count it twice."""
+  episode_return values). A seed found in two dirs is refused: the table would count it twice. The alpha
+  fields are None for a cell whose runs no alpha pays (pays_alpha)."""
   import numpy as np
 
   from hrl_mjx.plots import read_metrics
@@ -253,13 +266,18 @@ def summarize_folders(dirs: list[str], last: int = 10) -> list[dict]:
     row = {"cell": cell, "seeds": " ".join(map(str, sorted(found)))}
     for k, vals in [(k, [e[k] for e in evals]) for k in FIELDS + ("final_hand_object_dist",)] + [("train_return", train)]:
       row[k], row[k + "_sd"] = round(float(np.mean(vals)), 3), round(float(np.std(vals)), 3)
+    if not any(pays_alpha(found[seed]) for seed in found):
+      row.update({k: None for k in ("alpha_start", "alpha_start_sd", "alpha_end", "alpha_end_sd")})
     rows.append(row)
   return rows
 
 
 def readable(row: dict) -> dict:
-  """A summarize_folders row as 'mean +- sd' strings: rates in %, the distance in cm, alpha to 2 decimals."""
+  """A summarize_folders row as 'mean +- sd' strings: rates in %, the distance in cm, alpha to 2 decimals
+  ('-' where the row has no figure)."""
   def pm(k, scale=1.0, digits=1):
+    if row[k] is None:
+      return "-"
     return f"{row[k] * scale:.{digits}f} +- {row[k + '_sd'] * scale:.{digits}f}"
   return {"cell": row["cell"], "seeds": row["seeds"], "eval return": pm("episode_return"),
           "hand-object cm": pm("final_hand_object_dist", 100),

@@ -132,6 +132,7 @@ def test_sweep_summary_pools_the_seeds_of_a_cell_across_sweeps(tmp_path):
   _seed_folder(a, "exp1_tau10", 0, 100.0, [0.0] * 5 + [10.0] * 10, alpha_end=0.2)
   _seed_folder(b, "exp1_tau10", 1, 110.0, ["nan"] + [20.0] * 10 + ["nan"], alpha_end=0.4)
   _seed_folder(b, "flat_task", 1, 50.0, [5.0])
+  (b / "flat_task" / "1" / "config.yaml").write_text("mode: flat\nflat_reward: task\n")
   (b / "exp1_tau10" / "logs").mkdir()  # not a seed folder
   rows, path = tau_sweep.main(["--summarize", str(a), str(b), "--out", str(tmp_path / "sum")])
   by = {r["cell"]: r for r in rows}
@@ -140,6 +141,7 @@ def test_sweep_summary_pools_the_seeds_of_a_cell_across_sweeps(tmp_path):
   assert by["exp1_tau10"]["alpha_end"] == 0.3 and by["exp1_tau10"]["train_return"] == 15.0
   assert by["flat_task"]["seeds"] == "1" and by["flat_task"]["train_return_sd"] == 0.0
   assert tau_sweep.readable(by["exp1_tau10"])["reached"] == "10.0 +- 0.0"
+  assert by["flat_task"]["alpha_start"] is None and tau_sweep.readable(by["flat_task"])["alpha end"] == "-"
   assert json.loads(open(path).read())["rows"] == rows
   _seed_folder(tmp_path / "c", "flat_task", 1, 60.0, [5.0])
   with pytest.raises(SystemExit, match="seed 1 of flat_task is in .* and "):
