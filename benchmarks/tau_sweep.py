@@ -84,8 +84,8 @@ def run_cell(name: str, overrides: list[str], seeds: int, eval_episodes: int, ou
   from hrl_mjx.trainer import make_trainer
 
   enable_compilation_cache()
-  if name in KLIMEK:  # seed 0's skills give the structure; every seed gets its own below
-    overrides = overrides + [f"{k}_run={skill_dir(out, k, 0)}" for k in ("reacher", "gripper")]
+  if name in KLIMEK:  # the first seed's skills give the structure; every seed gets its own below
+    overrides = overrides + [f"{k}_run={skill_dir(out, k, first_seed)}" for k in ("reacher", "gripper")]
   cfg = compose(overrides)
   train_cfg, env_cfg = build_configs(cfg)
   trainer = make_trainer(GraspEnv(env_cfg), train_cfg)

@@ -113,6 +113,24 @@ def test_sweeps_refuse_bad_counts_before_running_anything(tmp_path, script, argv
   assert not (tmp_path / "out").exists()
 
 
+def test_klimek_cell_checks_the_skills_of_its_own_first_seed(tmp_path, monkeypatch):
+  """--first-seed 1 --only klimek: the config is built against the seed-1 skills, not seed 0's (absent)."""
+  import hrl_mjx.train
+  from benchmarks import tau_sweep
+
+  seen = []
+
+  def compose(overrides):
+    seen.extend(overrides)
+    raise RuntimeError("stop before building anything")
+
+  monkeypatch.setattr(hrl_mjx.train, "compose", compose)
+  with pytest.raises(RuntimeError, match="stop before"):
+    tau_sweep.run_cell("klimek", ["experiment=klimek"], 2, 8, str(tmp_path), first_seed=1)
+  assert f"reacher_run={tmp_path / 'klimek_reacher' / '1'}" in seen
+  assert f"gripper_run={tmp_path / 'klimek_gripper' / '1'}" in seen
+
+
 def _seed_folder(root, cell, seed, ret, train_returns, alpha_end=0.5):
   folder = root / cell / str(seed)
   (folder / "eval").mkdir(parents=True)
