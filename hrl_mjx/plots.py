@@ -19,7 +19,12 @@ import sys
 from typing import Union
 
 import numpy as np
+from matplotlib import colormaps
 from matplotlib.figure import Figure
+
+# 20 distinct colours: tab20's ten dark shades first (close to matplotlib's default ten), then its light ones,
+# so a figure of many cells and seeds does not reuse a colour after ten lines.
+COLORS = colormaps["tab20"].colors[::2] + colormaps["tab20"].colors[1::2]
 
 Runs = Union[str, "os.PathLike[str]", list, dict]
 BANDS = ("minmax", "std")
@@ -127,6 +132,7 @@ def _axes(ax, title, xlabel, ylabel):
   if ax is None:
     fig = Figure(figsize=(6.4, 4.0), layout="constrained")
     ax = fig.add_subplot()
+    ax.set_prop_cycle(color=COLORS)
   ax.set_title(title)
   ax.set_xlabel(xlabel)
   ax.set_ylabel(ylabel)

@@ -92,6 +92,14 @@ def test_plot_alpha_eval_shows_the_last_episode(seeds, tmp_path):
     plots.plot_alpha_eval(b)
 
 
+def test_a_figure_of_many_lines_gives_each_its_own_colour():
+  from hrl_mjx.plots import _axes
+
+  fig, ax = _axes(None, "t", "x", "y")
+  colors = [ax.plot([0, 1], [i, i])[0].get_color() for i in range(12)]
+  assert len(set(colors)) == 12
+
+
 def test_config_labels_name_the_keys_that_differ(tmp_path):
   runs = [write_run(tmp_path / f"r{t}", [1.0] * 4, [0.5] * 4, tau=t) for t in (5, 10)]
   assert plots.config_labels(runs) == ["tau=5", "tau=10"]  # seed and run_dir differ too but are skipped
