@@ -12,7 +12,7 @@
 set -u
 . "$(dirname "$0")/gpu_common.sh"
 S=/tmp/sv; mkdir -p $S
-pack() { (cd $S && flock $S/.lock tar czf $OUT/solve_cells.tgz --exclude=.lock --exclude=checkpoints --exclude='jit_*' .); }  # parts end at once
+pack() { pack_dir $S $OUT/solve_cells.tgz; }  # parts end at once
 cell() {  # cell NAME MEMORY_FRACTION [solve.py args]
   local name=$1 mem=$2; shift 2; local L=$(left 15)
   [ $L -gt 90 ] || { echo "== $name skipped: $L s left"; return; }
@@ -22,12 +22,8 @@ cell() {  # cell NAME MEMORY_FRACTION [solve.py args]
   tail -n 3 $S/$name.log; cat $S/$name/$name/cell.json 2>/dev/null; echo; pack
 }
 traj() {
-  local L=$(left 10) d=$(ls -d $S/solve/solve/*/checkpoints 2>/dev/null | head -n 1); [ $L -gt 45 ] && [ -n "$d" ] || return
-  XLA_PYTHON_CLIENT_MEM_FRACTION=0.1 timeout $L python3 -c "
-import numpy as np; from hrl_mjx.render import trajectory
-env,q,v,a,s = trajectory('${d%/checkpoints}', 4)
-np.savez_compressed('$S/traj.npz', s_qpos=q, s_qvel=v, s_alpha=a, s_step=s)" > $S/traj.log 2>&1
-  echo "== traj rc $? t=$(el)"; pack
+  local d=$(ls -d $S/solve/solve/*/checkpoints 2>/dev/null | head -n 1); [ -n "$d" ] || return
+  save_traj ${d%/checkpoints} $S/traj.npz > $S/traj.log 2>&1; echo "== traj rc $? t=$(el)"; pack
 }
 sweep() {  # tau_sweep.py with the arguments in $SWEEP; each finished cell's folder is packed as it ends
   local L=$(left 20); [ -n "${SWEEP:-}" ] && [ $L -gt 120 ] || return

@@ -11,16 +11,14 @@ set -u
 . "$(dirname "$0")/gpu_common.sh"
 [ $# -gt 0 ] && [ $(($# % 2)) -eq 0 ] || { echo "usage: gpu_solve_levers.sh NAME ARGS [NAME ARGS ...]"; exit 2; }
 S=/tmp/sl; mkdir -p $S
-pack() { (cd $S && flock $S/.lock tar czf $OUT/solve_levers.tgz --exclude=.lock --exclude=checkpoints --exclude='jit_*' .); }
+pack() { pack_dir $S $OUT/solve_levers.tgz; }
 best_traj() {  # best_traj NAME: the trajectory of the cell's seed with the highest evaluation success
-  local L=$(left 10); [ $L -gt 45 ] || return
-  XLA_PYTHON_CLIENT_MEM_FRACTION=0.05 timeout $L python3 -c "
-import glob, json, numpy as np; from hrl_mjx.render import trajectory
-runs = sorted(glob.glob('$S/$1/*/*/eval/summary.json'))
-best = max(runs, key=lambda p: json.load(open(p))['success_rate']).rsplit('/eval/', 1)[0]
-env, q, v, a, s = trajectory(best, 4)
-np.savez_compressed('$S/$1_traj.npz', s_qpos=q, s_qvel=v, s_alpha=a, s_step=s, run_dir=best)" > $S/$1_traj.log 2>&1
-  echo "== $1 traj rc $? t=$(el)"
+  local best=$(python3 -c "
+import glob, json
+runs = glob.glob('$S/$1/*/*/eval/summary.json')
+print(max(runs, key=lambda p: json.load(open(p))['success_rate']).rsplit('/eval/', 1)[0] if runs else '')")
+  [ -n "$best" ] || return
+  save_traj $best $S/$1_traj.npz > $S/$1_traj.log 2>&1; echo "== $1 traj rc $? t=$(el)"
 }
 lever() {  # lever NAME ARGS
   local name=$1 L=$(left 15)
