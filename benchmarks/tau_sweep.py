@@ -230,15 +230,15 @@ def pays_alpha(folder: str) -> bool:
   return not (cfg.get("mode") == "flat" and cfg.get("flat_reward") == "task")
 
 
-def summarize_folders(dirs: list[str], last: int = 10) -> list[dict]:
+def summarize_folders(dirs: list[str], last_frac: float = 0.25) -> list[dict]:
   """One row per cell over every seed folder DIR/<cell>/<seed> (with eval/summary.json) of all `dirs`, in
   the order first met: the mean and sd over seeds of FIELDS, of the hand-object distance at the end of the
-  evaluation episodes, and of the training return (the mean of metrics.csv's last `last` finite
-  episode_return values). A seed found in two dirs is refused: the table would count it twice. The alpha
+  evaluation episodes, and of the training return (metrics.csv's episode_return over the last `last_frac`
+  of the run's env steps, hrl_mjx.plots.tail_mean: the same window at 2M and at 20M steps). A seed found in two dirs is refused: the table would count it twice. The alpha
   fields are None for a cell whose runs no alpha pays (pays_alpha)."""
   import numpy as np
 
-  from hrl_mjx.plots import read_metrics
+  from hrl_mjx.plots import read_metrics, tail_mean
 
   seeds: dict[str, dict[int, str]] = {}
   for d in dirs:
@@ -260,9 +260,7 @@ def summarize_folders(dirs: list[str], last: int = 10) -> list[dict]:
     for seed in sorted(found):
       with open(os.path.join(found[seed], "eval", "summary.json")) as f:
         evals.append(json.load(f))
-      ret = read_metrics(found[seed])["episode_return"]
-      ret = ret[np.isfinite(ret)][-last:]
-      train.append(float(ret.mean()) if ret.size else float("nan"))
+      train.append(tail_mean(read_metrics(found[seed]), "episode_return", last_frac))
     row = {"cell": cell, "seeds": " ".join(map(str, sorted(found)))}
     for k, vals in [(k, [e[k] for e in evals]) for k in FIELDS + ("final_hand_object_dist",)] + [("train_return", train)]:
       row[k], row[k + "_sd"] = round(float(np.mean(vals)), 3), round(float(np.std(vals)), 3)

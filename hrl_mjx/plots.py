@@ -40,6 +40,23 @@ def read_metrics(run_dir) -> dict[str, np.ndarray]:
   return {k: np.array([float(r[k]) if r[k] not in ("", None) else np.nan for r in rows]) for k in rows[0]}
 
 
+def tail_mean(metrics: dict[str, np.ndarray], key: str, last_frac: float = 0.25) -> float:
+  """The mean of `key`'s finite values over the last `last_frac` of training, measured in env steps (the
+  rows whose env_steps is above (1 - last_frac) of the last row's), or its last finite value if that window
+  holds none; NaN if the column has no finite value.
+
+  A window in env steps, not in rows: iterations that finish no episode log NaN, so the last N finite rows
+  of a 2M-step run of 500-step episodes can span the whole run while those of a 20M-step run span its end.
+  """
+  v = metrics.get(key, np.array([np.nan]))
+  finite = np.isfinite(v)
+  if not finite.any():
+    return float("nan")
+  steps = metrics.get("env_steps", np.arange(1, v.size + 1, dtype=float))
+  window = finite & (steps > (1.0 - last_frac) * steps[-1])
+  return float(v[window].mean()) if window.any() else float(v[finite][-1])
+
+
 def read_alpha_trace(run_dir, episode: int | None = None) -> tuple[np.ndarray, np.ndarray]:
   """(t, alpha) of one episode of RUN_DIR/eval/alpha_trace.csv (written by hrl_mjx.evaluate); the last by default."""
   with open(os.path.join(run_dir, "eval", "alpha_trace.csv")) as f:
@@ -205,9 +222,9 @@ def plot_alpha_eval(runs: Runs, out=None, episode: int | None = None, ax=None,
   return _finish(fig, ax, out, legend=drawn > 1 or any(groups))
 
 
-def summary_table(runs: Runs, last: int = 10) -> list[dict]:
-  """One row per setting: seeds, final episode return (mean of the last `last` finite rows, then mean and
-  std over seeds), final alpha_mean and success_rate, and the evaluation's figures where eval/summary.json exists."""
+def summary_table(runs: Runs, last_frac: float = 0.25) -> list[dict]:
+  """One row per setting: seeds, final episode return (`tail_mean` over the last `last_frac` of each run's
+  env steps, then mean and std over seeds), final alpha_mean and success_rate, and the evaluation's figures where eval/summary.json exists."""
   rows = []
   for label, members in _groups(runs).items():
     finals = {k: [] for k in ("episode_return", "alpha_mean", "success_rate")}
@@ -215,9 +232,7 @@ def summary_table(runs: Runs, last: int = 10) -> list[dict]:
     for run in members:
       m = read_metrics(run)
       for k in finals:
-        v = m.get(k, np.array([np.nan]))
-        v = v[np.isfinite(v)][-last:]
-        finals[k].append(v.mean() if v.size else np.nan)
+        finals[k].append(tail_mean(m, k, last_frac))
       path = os.path.join(run, "eval", "summary.json")
       if os.path.isfile(path):
         with open(path) as f:

@@ -143,11 +143,12 @@ def _seed_folder(root, cell, seed, ret, train_returns, alpha_end=0.5):
 
 def test_sweep_summary_pools_the_seeds_of_a_cell_across_sweeps(tmp_path):
   """--summarize: seeds of one cell from two sweeps' folders make one row; the training return is the mean
-  of the last 10 finished episodes' returns (NaN rows skipped); a seed present twice is refused."""
+  of the finished episodes' returns in the last quarter of the run (NaN rows skipped); a seed present twice
+  is refused."""
   from benchmarks import tau_sweep
 
   a, b = tmp_path / "a", tmp_path / "b"
-  _seed_folder(a, "exp1_tau10", 0, 100.0, [0.0] * 5 + [10.0] * 10, alpha_end=0.2)
+  _seed_folder(a, "exp1_tau10", 0, 100.0, [0.0] * 5 + [10.0] * 7 + ["nan"] * 4, alpha_end=0.2)
   _seed_folder(b, "exp1_tau10", 1, 110.0, ["nan"] + [20.0] * 10 + ["nan"], alpha_end=0.4)
   _seed_folder(b, "flat_task", 1, 50.0, [5.0])
   (b / "flat_task" / "1" / "config.yaml").write_text("mode: flat\nflat_reward: task\n")

@@ -113,11 +113,24 @@ def test_config_labels_name_the_keys_that_differ(tmp_path):
   assert plots.config_labels([runs[0], same[1]]) == ["tau=5", "tau=10"]
 
 
+def test_tail_mean_is_a_window_in_env_steps_not_in_rows():
+  steps = np.arange(100.0, 1001.0, 100.0)
+  ret = np.full(10, np.nan)
+  ret[[0, 1, 8]] = [1.0, 2.0, 9.0]  # episodes ended early in the run and once near its end
+  m = {"env_steps": steps, "episode_return": ret}
+  assert plots.tail_mean(m, "episode_return", 0.25) == 9.0  # the last 3 finite rows would give 4.0
+  assert plots.tail_mean(m, "episode_return", 0.95) == 4.0
+  ret[8] = np.nan  # no episode end in the window: the last one, not NaN
+  assert plots.tail_mean(m, "episode_return", 0.25) == 2.0
+  assert np.isnan(plots.tail_mean({"env_steps": steps, "x": np.full(10, np.nan)}, "x"))
+  assert np.isnan(plots.tail_mean(m, "missing"))
+
+
 def test_summary_table(seeds):
   _, a, b = seeds
-  rows = plots.summary_table({"both": [a, b], "a": a}, last=2)
+  rows = plots.summary_table({"both": [a, b], "a": a}, last_frac=0.5)
   assert [r["setting"] for r in rows] == ["both", "a"] and rows[0]["runs"] == 2
-  assert rows[0]["return"] == pytest.approx(((3 + 4) / 2 + (5 + 8) / 2) / 2)  # last 2 finite rows per seed
+  assert rows[0]["return"] == pytest.approx(((3 + 4) / 2 + (5 + 8) / 2) / 2)  # finite rows of the last 3,200 steps
   assert rows[1]["return_std"] == 0 and rows[1]["eval_success_rate"] == 0.5 and rows[0]["env_steps"] == 6400
   table = plots.format_table(rows)
   assert table.splitlines()[0].startswith("| setting | runs") and len(table.splitlines()) == 4
