@@ -143,8 +143,8 @@ def _seed_folder(root, cell, seed, ret, train_returns, alpha_end=0.5):
 
 def test_sweep_summary_pools_the_seeds_of_a_cell_across_sweeps(tmp_path):
   """--summarize: seeds of one cell from two sweeps' folders make one row; the training return is the mean
-  of the finished episodes' returns in the last quarter of the run (NaN rows skipped); a seed present twice
-  is refused."""
+  of the finished episodes' returns in the last quarter of the run (NaN rows skipped; the last finished
+  one where that quarter has none); a seed present twice is refused."""
   from benchmarks import tau_sweep
 
   a, b = tmp_path / "a", tmp_path / "b"
