@@ -224,7 +224,8 @@ def plot_alpha_eval(runs: Runs, out=None, episode: int | None = None, ax=None,
 
 def summary_table(runs: Runs, last_frac: float = 0.25) -> list[dict]:
   """One row per setting: seeds, final episode return (`tail_mean` over the last `last_frac` of each run's
-  env steps, then mean and std over seeds), final alpha_mean and success_rate, and the evaluation's figures where eval/summary.json exists."""
+  env steps, then mean and std over seeds), final alpha_mean and success_rate (the same window), and the
+  evaluation's figures where eval/summary.json exists."""
   rows = []
   for label, members in _groups(runs).items():
     finals = {k: [] for k in ("episode_return", "alpha_mean", "success_rate")}
