@@ -56,6 +56,30 @@ def _spans_devices(tree) -> bool:
   return any(len(x.sharding.device_set) > 1 for x in jax.tree.leaves(tree) if isinstance(x, jax.Array))
 
 
+def _older_fields(mgr, step, abstract) -> list[tuple]:
+  """The leaves of `abstract` that checkpoint `step` lacks, where it lacks only those: a checkpoint
+  written before the state gained fields. Empty where the trees match (or differ otherwise: the plain
+  restore then names the mismatch)."""
+  try:
+    have = set(ocp.tree.to_flat_dict(mgr.item_metadata(step).tree))
+  except Exception:  # no readable metadata: the plain restore reports the damage
+    return []
+  want = set(ocp.tree.to_flat_dict(abstract))
+  return sorted(want - have) if have < want else []
+
+
+def _restore_older(mgr, step, abstract, like, missing: list[tuple]):
+  """Restore what an older checkpoint holds; the fields it predates start as in `like` (a fresh state)."""
+  meta = mgr.item_metadata(step).tree
+  want = ocp.tree.to_flat_dict(abstract)
+  target = ocp.tree.from_flat_dict({k: want[k] for k in ocp.tree.to_flat_dict(meta)}, target=meta)
+  restored = ocp.tree.to_flat_dict(mgr.restore(step, args=ocp.args.StandardRestore(target)))
+  fresh = ocp.tree.to_flat_dict(_drop_empty(like))
+  names = ", ".join(".".join(k) for k in missing)
+  absl.logging.warning("checkpoint %s/%s predates %s: those start from a fresh state", mgr.directory, step, names)
+  return ocp.tree.from_flat_dict({k: restored[k] if k in restored else fresh[k] for k in want}, target=abstract)
+
+
 class Checkpointer:
   """RUN_DIR/checkpoints/{latest,best}: one step kept in each, written synchronously.
 
@@ -80,12 +104,13 @@ class Checkpointer:
     # Else orbax's managers would wait at barriers for processes that never call them.
     only_here = (ocp.options.MultiprocessingOptions(primary_host=0, active_processes={0})
                  if distributed.multi_process() else ocp.options.MultiprocessingOptions())
+    # The handler named up front: else item_metadata (_older_fields) is None until the first save or restore.
     self.latest = ocp.CheckpointManager(
-        os.path.join(root, "latest"),
+        os.path.join(root, "latest"), item_handlers=ocp.StandardCheckpointHandler(),
         options=ocp.CheckpointManagerOptions(max_to_keep=1, enable_async_checkpointing=False, create=True,
                                              multiprocessing_options=only_here))
     self.best = ocp.CheckpointManager(
-        os.path.join(root, "best"),
+        os.path.join(root, "best"), item_handlers=ocp.StandardCheckpointHandler(),
         options=ocp.CheckpointManagerOptions(
             max_to_keep=1, enable_async_checkpointing=False, create=True,
             best_fn=lambda m: m[best_metric], best_mode="max", multiprocessing_options=only_here))
@@ -133,7 +158,11 @@ class Checkpointer:
       raise CheckpointError(f"no {which} checkpoint under {mgr.directory}")
     abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, _drop_empty(like))
     try:
-      restored = mgr.restore(step, args=ocp.args.StandardRestore(abstract))
+      older = _older_fields(mgr, step, abstract)
+      if older:
+        restored = _restore_older(mgr, step, abstract, like, older)
+      else:
+        restored = mgr.restore(step, args=ocp.args.StandardRestore(abstract))
       return jax.tree.map(_refill, like, restored, is_leaf=lambda x: x is None), step
     except Exception as e:  # orbax raises several types for truncated or foreign files
       first = str(e).strip().splitlines()[0][:200] if str(e).strip() else ""

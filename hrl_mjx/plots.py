@@ -181,15 +181,40 @@ def plot_return(runs: Runs, out=None, band: str = "minmax", ax=None, title: str 
   return _finish(fig, ax, out, legend=True)
 
 
+def _has_column(members: list[str], key: str) -> bool:
+  return all(key in read_metrics(r) for r in members)
+
+
 def plot_alpha_training(runs: Runs, out=None, ax=None, title: str = "Manager's alpha during training") -> Figure:
-  """alpha_mean over training episodes with a +- alpha_std band (both averaged over seeds)."""
+  """alpha over training episodes.
+
+  Runs that log per-episode alpha (episode_alpha_mean, _start, _end: every run since those metrics exist):
+  the episode mean with the seeds' min/max band, and the episodes' first-step (dashed) and last-step
+  (dotted) alpha. Older runs: alpha_mean over each iteration's steps with a +- alpha_std band; those depend
+  on where iterations cut episodes (a 500-step episode is 12.5 iterations of 40 steps).
+  """
   fig, ax = _axes(ax, title, "training episodes", "alpha")
-  for label, members in _groups(runs).items():
+  groups = _groups(runs)
+  ends = False
+  for label, members in groups.items():
+    if _has_column(members, "episode_alpha_mean"):
+      x, mean, lo, hi = seed_curve(members, "episode_alpha_mean")
+      line, = ax.plot(x, mean, label=label or "episode mean")
+      if len(members) > 1:
+        ax.fill_between(x, lo, hi, color=line.get_color(), alpha=0.25, lw=0, label=None if label else "min/max")
+      for key, style in (("episode_alpha_start", "--"), ("episode_alpha_end", ":")):
+        x, mean, _, _ = seed_curve(members, key)
+        ax.plot(x, mean, style, color=line.get_color(), lw=1)
+      ends = True
+      continue
     x, mean, _, _ = seed_curve(members, "alpha_mean")
     _, std, _, _ = seed_curve(members, "alpha_std")
     line, = ax.plot(x, mean, label=label or "alpha_mean")
     ax.fill_between(x, np.clip(mean - std, 0, 1), np.clip(mean + std, 0, 1), color=line.get_color(), alpha=0.25, lw=0,
                     label=None if label else "+- alpha_std")
+  if ends:  # one legend entry per line style, not per setting
+    ax.plot([], [], "--", color="gray", lw=1, label="episode start")
+    ax.plot([], [], ":", color="gray", lw=1, label="episode end")
   ax.set_ylim(-0.02, 1.02)
   return _finish(fig, ax, out, legend=True)
 
@@ -225,7 +250,8 @@ def plot_alpha_eval(runs: Runs, out=None, episode: int | None = None, ax=None,
 def summary_table(runs: Runs, last_frac: float = 0.25) -> list[dict]:
   """One row per setting: seeds, final episode return (`tail_mean` over the last `last_frac` of each run's
   env steps, then mean and std over seeds), final alpha_mean and success_rate (the same window), and the
-  evaluation's figures where eval/summary.json exists."""
+  evaluation's figures where eval/summary.json exists. alpha_mean is the per-episode episode_alpha_mean where
+  the run logs it, else the older per-iteration alpha_mean."""
   rows = []
   for label, members in _groups(runs).items():
     finals = {k: [] for k in ("episode_return", "alpha_mean", "success_rate")}
@@ -233,7 +259,8 @@ def summary_table(runs: Runs, last_frac: float = 0.25) -> list[dict]:
     for run in members:
       m = read_metrics(run)
       for k in finals:
-        finals[k].append(tail_mean(m, k, last_frac))
+        col = "episode_alpha_mean" if k == "alpha_mean" and "episode_alpha_mean" in m else k
+        finals[k].append(tail_mean(m, col, last_frac))
       path = os.path.join(run, "eval", "summary.json")
       if os.path.isfile(path):
         with open(path) as f:

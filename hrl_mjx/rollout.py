@@ -33,6 +33,8 @@ class Runner:
   ep_task_return: jax.Array
   ep_blended_return: jax.Array
   ep_flags: jax.Array  # [B, len(EPISODE_FLAGS)] max over the episode so far
+  ep_alpha_sum: jax.Array  # the worker's alpha (after any bias) summed over the episode so far
+  ep_alpha_start: jax.Array  # the alpha of the episode's first step
 
 
 @struct.dataclass
@@ -83,7 +85,7 @@ def init_runner(env: Env, cfg: TrainConfig, key: jax.Array) -> Runner:
   state = jax.vmap(env.reset)(jax.random.split(key, cfg.envs))
   zeros = jnp.zeros(cfg.envs)
   return Runner(state, jnp.zeros(cfg.envs, jnp.int32), jnp.zeros(cfg.envs, bool), zeros, zeros,
-                jnp.zeros((cfg.envs, len(EPISODE_FLAGS))))
+                jnp.zeros((cfg.envs, len(EPISODE_FLAGS))), zeros, zeros)
 
 
 def make_rollout(env: Env, cfg: TrainConfig, worker: Level, manager: Level | None):
@@ -96,7 +98,7 @@ def make_rollout(env: Env, cfg: TrainConfig, worker: Level, manager: Level | Non
       e = r.ended
       return Runner(tree_where(e, fresh, r.env_state), jnp.where(e, 0, r.t), jnp.zeros_like(e),
                     jnp.where(e, 0.0, r.ep_task_return), jnp.where(e, 0.0, r.ep_blended_return),
-                    jnp.where(e[:, None], 0.0, r.ep_flags))
+                    jnp.where(e[:, None], 0.0, r.ep_flags), jnp.where(e, 0.0, r.ep_alpha_sum), r.ep_alpha_start)
     # A reset costs kinematics and collision (GraspEnv._placed): run it only when some episode ended.
     return jax.lax.cond(jnp.any(runner.ended), reset, lambda r: r, runner)
 
@@ -138,12 +140,15 @@ def make_rollout(env: Env, cfg: TrainConfig, worker: Level, manager: Level | Non
       done = termination | ((t >= cfg.episode_length) & active)
       flags = jnp.stack([nstate.metrics.get(k, jnp.zeros(num_envs)) for k in EPISODE_FLAGS], -1)
       r = Runner(nstate, t, r.ended | done, r.ep_task_return + live * r_task,
-                 r.ep_blended_return + live * r_blend, jnp.maximum(r.ep_flags, flags * live[:, None]))
+                 r.ep_blended_return + live * r_blend, jnp.maximum(r.ep_flags, flags * live[:, None]),
+                 r.ep_alpha_sum + live * alpha, jnp.where(r.t == 0, alpha, r.ep_alpha_start))
       info = {k: nstate.metrics[k] for k in ("hand_object_dist", "success") if k in nstate.metrics}
       if "subtask_rewards" in nstate.info:
         info["subtask_rewards"] = nstate.info["subtask_rewards"]
       info |= {"episode_done": done, "ep_task_return": r.ep_task_return,
-               "ep_blended_return": r.ep_blended_return, "ep_flags": r.ep_flags}
+               "ep_blended_return": r.ep_blended_return, "ep_flags": r.ep_flags,
+               # Per-episode alpha, read where episode_done: a window-aligned mean over whole episodes.
+               "ep_alpha_mean": r.ep_alpha_sum / jnp.maximum(t, 1), "ep_alpha_start": r.ep_alpha_start}
       if record_physics:
         info |= {"qpos": nstate.pipeline_state.qpos, "qvel": nstate.pipeline_state.qvel}
       batch = WorkerBatch(

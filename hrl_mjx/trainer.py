@@ -136,6 +136,10 @@ def episode_metrics(wb: WorkerBatch) -> dict:
     out["success_rate"] = mean(wb.info["success"])  # success at the episode's last step: lifted and held
   for i, k in enumerate(EPISODE_FLAGS):
     out[f"{k}_rate"] = mean(wb.info["ep_flags"][..., i])
+  # alpha per finished episode: unlike alpha_mean (over this iteration's steps), these do not depend on
+  # where the iteration cuts the episodes.
+  out |= {"episode_alpha_mean": mean(wb.info["ep_alpha_mean"]), "episode_alpha_start": mean(wb.info["ep_alpha_start"]),
+          "episode_alpha_end": mean(wb.alpha)}
   if "hand_object_dist" in wb.info:
     out["hand_object_dist"] = ppo.masked_mean(wb.info["hand_object_dist"], wb.mask)
   return out

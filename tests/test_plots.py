@@ -176,3 +176,22 @@ def test_alpha_eval_names_each_seed_of_a_setting(tmp_path):
   b = write_run(tmp_path / "cell" / "1", [3.0] * 4, [0.5] * 4, trace={0: [0.8, 0.2]})
   legend = plots.plot_alpha_eval({"exp1": [a, b]}).axes[0].get_legend()
   assert [t.get_text() for t in legend.get_texts()] == ["exp1 seed 1", "exp1 seed 3"]  # config seeds, not folders
+
+
+def test_alpha_training_prefers_per_episode_alpha(tmp_path):
+  """A run that logs episode_alpha_*: the episode mean is drawn (not alpha_mean, which an iteration that cuts
+  episodes skews), with the start and end lines, and the summary table's alpha_mean is the episode mean."""
+  path = tmp_path / "new"
+  os.makedirs(path)
+  rows = [(0.9, "0.6,0.9,0.1"), (0.4, "nan,nan,nan"), (0.8, "0.5,0.9,0.1"), (0.3, "0.4,0.9,0.1")]
+  with open(path / "metrics.csv", "w") as f:
+    f.write("iteration,env_steps,episodes,episode_return,alpha_mean,alpha_std,success_rate,"
+            "episode_alpha_mean,episode_alpha_start,episode_alpha_end\n")
+    f.writelines(f"{i + 1},{(i + 1) * 1600},{EPISODES[i]},{1.0 + i},{a},0.1,0.0,{ep}\n" for i, (a, ep) in enumerate(rows))
+  ax = plots.plot_alpha_training(str(path)).axes[0]
+  np.testing.assert_allclose(ax.lines[0].get_ydata(), [0.6, 0.5, 0.4])  # the NaN row dropped
+  np.testing.assert_allclose(ax.lines[1].get_ydata(), [0.9] * 3)
+  np.testing.assert_allclose(ax.lines[2].get_ydata(), [0.1] * 3)
+  assert [t.get_text() for t in ax.get_legend().get_texts()] == ["episode mean", "episode start", "episode end"]
+  # The last half in env steps is rows 3 and 4: episode means 0.5 and 0.4 (their alpha_mean: 0.8 and 0.3).
+  assert plots.summary_table(str(path), last_frac=0.5)[0]["alpha_mean"] == pytest.approx(0.45)

@@ -90,6 +90,30 @@ def test_damaged_checkpoint_is_a_clear_error(full_run, tmp_path):
   assert {f: (broken / f).read_text() for f in before} == before  # nothing on disk touched
 
 
+def test_checkpoint_older_than_a_state_field_restores_the_rest(full_run, tmp_path):
+  """A checkpoint written before Runner gained its ep_alpha fields: everything it holds comes back, the two
+  new fields come from the template (a fresh state). A tree that differs otherwise is still refused."""
+  from hrl_mjx.checkpoint import CheckpointError, Checkpointer
+
+  tree = ocp.StandardCheckpointer().restore(os.path.join(full_run, "checkpoints", "latest", "4", "default"))
+  old = {**tree, "runner": {k: v for k, v in tree["runner"].items() if not k.startswith("ep_alpha")}}
+  assert set(tree["runner"]) - set(old["runner"]) == {"ep_alpha_sum", "ep_alpha_start"}
+  ckpt = Checkpointer(str(tmp_path / "old"))
+  ckpt.save(4, old)
+  like = {**tree, "runner": {**tree["runner"], "ep_alpha_sum": np.full_like(tree["runner"]["ep_alpha_sum"], 7.0),
+                             "ep_alpha_start": np.full_like(tree["runner"]["ep_alpha_start"], 8.0)}}
+  restored, step = ckpt.restore(like)
+  assert step == 4
+  np.testing.assert_array_equal(restored["runner"]["ep_alpha_sum"], 7.0)
+  np.testing.assert_array_equal(restored["runner"]["ep_alpha_start"], 8.0)
+  assert_trees_equal({k: v for k, v in restored.items() if k != "runner"}, {k: v for k, v in tree.items() if k != "runner"})
+  assert_trees_equal(restored["runner"]["env_state"], tree["runner"]["env_state"])
+  renamed = {**like, "runner": {("T" if k == "t" else k): v for k, v in like["runner"].items()}}
+  with pytest.raises(CheckpointError, match="cannot be loaded"):
+    ckpt.restore(renamed)
+  ckpt.close()
+
+
 def test_interrupted_write_leaves_previous_checkpoint_loadable(full_run, tmp_path):
   """What kill -9 during a save leaves behind: orbax's temporary folder of the next step."""
   run_dir = tmp_path / "killed"

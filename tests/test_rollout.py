@@ -183,3 +183,34 @@ def test_lr_schedule_counts_every_update_of_a_run():
   for a, b in zip(jax.tree.leaves((ts.worker_params, ts.manager_params)),
                   jax.tree.leaves((after.worker_params, after.manager_params))):
     np.testing.assert_array_equal(a, b)
+
+
+def test_episode_alpha_is_per_episode_across_iterations():
+  """episode_alpha_{mean,start,end} follow each episode through the iterations that cut it: here an
+  iteration is 10 steps and env 1's episode is 20, so it spans two rollouts."""
+  from hrl_mjx.trainer import episode_metrics
+
+  env = CountingEnv([7.0, 0.0, 10.0, 0.0])
+  cfg = TrainConfig(tau=TAU, envs=4, episode_length=20, windows_per_iter=2, num_minibatches=1, mode="hierarchical",
+                    worker_hidden=(8,), manager_hidden=(8,), normalize_obs=False)
+  trainer = make_trainer(env, cfg)
+  ts = trainer.init(jax.random.PRNGKey(0))
+  keys = jnp.stack([jnp.array([i, 0], jnp.uint32) for i in range(4)])
+  runner = init_runner(env, cfg, jax.random.PRNGKey(0)).replace(env_state=jax.vmap(env.reset)(keys))
+  rollout = jax.jit(trainer.rollout)
+  runner, wb1, _ = rollout(ts.worker_params, ts.manager_params, ts.normalizer, runner, jax.random.PRNGKey(1))
+  _, wb2, _ = rollout(ts.worker_params, ts.manager_params, ts.normalizer, runner, jax.random.PRNGKey(2))
+  a1, a2 = np.asarray(wb1.alpha), np.asarray(wb2.alpha)
+  assert not np.allclose(a1[:, 1].mean(), a2[:, 1].mean())  # the two halves differ: a one-rollout mean is wrong
+  m1, m2 = (jax.tree.map(np.asarray, episode_metrics(wb)) for wb in (wb1, wb2))
+  # Rollout 1 ends env 0 (steps 0-6) and env 2 (steps 0-9).
+  want = np.mean([a1[:7, 0].mean(), a1[:, 2].mean()])
+  np.testing.assert_allclose(m1["episode_alpha_mean"], want, rtol=1e-6)
+  np.testing.assert_allclose(m1["episode_alpha_start"], a1[0, [0, 2]].mean(), rtol=1e-6)
+  np.testing.assert_allclose(m1["episode_alpha_end"], np.mean([a1[6, 0], a1[9, 2]]), rtol=1e-6)
+  # Rollout 2 ends envs 1 and 3 (20 steps over both rollouts) and env 0's second episode (its steps 0-6).
+  whole = np.concatenate([a1, a2])
+  want = np.mean([whole[:, 1].mean(), whole[:, 3].mean(), a2[:7, 0].mean()])
+  np.testing.assert_allclose(m2["episode_alpha_mean"], want, rtol=1e-6)
+  np.testing.assert_allclose(m2["episode_alpha_start"], np.mean([a1[0, 1], a1[0, 3], a2[0, 0]]), rtol=1e-6)
+  np.testing.assert_allclose(m2["episode_alpha_end"], np.mean([a2[9, 1], a2[9, 3], a2[6, 0]]), rtol=1e-6)
