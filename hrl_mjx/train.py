@@ -189,6 +189,23 @@ def check_run_dir(run_dir: str, resuming: bool, overwrite: bool) -> None:
                      "overwrite=true to train into it anyway, or another run_dir")
 
 
+def widen_csv(path: str, fields: list[str] | None, row: dict) -> list[str]:
+  """The header for `row`: `fields` and then row's keys that it lacks, written to `path` with the rows it
+  holds (blank in the new columns). A fresh run writes its header; a run resumed by a version that logs
+  more metrics gains their columns from there on instead of dropping them."""
+  old = []
+  if fields is not None:
+    with open(path) as f:
+      old = list(csv.DictReader(f))
+  fields = (fields or []) + [k for k in row if k not in (fields or [])]
+  with open(path + ".tmp", "w", newline="") as f:
+    w = csv.DictWriter(f, fieldnames=fields)
+    w.writeheader()
+    w.writerows(old)
+  os.replace(path + ".tmp", path)  # a kill mid-write leaves the old file whole
+  return fields
+
+
 def run(cfg: DictConfig | dict, run_dir: str | None = None, progress: bool = True) -> tuple[str, list[dict[str, Any]]]:
   """Train as configured; returns the run folder and the metrics rows written this call.
 
@@ -277,10 +294,8 @@ def run(cfg: DictConfig | dict, run_dir: str | None = None, progress: bool = Tru
         raise TrainingDiverged(f"non-finite {bad[0]} at iteration {it + 1}: training stopped; {kept_msg} in {run_dir}")
       if (it + 1) % train_cfg.log_every == 0 or it + 1 == total:
         if primary:
-          if fields is None:
-            fields = list(row)
-            with open(csv_path, "w", newline="") as f:
-              csv.DictWriter(f, fieldnames=fields).writeheader()
+          if fields is None or not set(row) <= set(fields):
+            fields = widen_csv(csv_path, fields, row)
           with open(csv_path, "a", newline="") as f:
             csv.DictWriter(f, fieldnames=fields, extrasaction="ignore").writerow(row)
           for k, v in row.items():

@@ -114,6 +114,30 @@ def test_checkpoint_older_than_a_state_field_restores_the_rest(full_run, tmp_pat
   ckpt.close()
 
 
+def test_resume_by_a_newer_version_adds_its_columns(full_run, tmp_path):
+  """A run whose metrics.csv predates a metric (here its episode_alpha columns are cut out): resumed, the
+  header gains them, the older rows stay as they were with those cells blank, the new row has numbers."""
+  import csv
+
+  run_dir = tmp_path / "older"
+  shutil.copytree(full_run, run_dir)
+  rows = read_csv(run_dir / "metrics.csv")
+  cut = [k for k in rows[0] if k.startswith("episode_alpha")]
+  assert len(cut) == 3
+  kept = [k for k in rows[0] if k not in cut]
+  with open(run_dir / "metrics.csv", "w", newline="") as f:
+    w = csv.DictWriter(f, fieldnames=kept, extrasaction="ignore")
+    w.writeheader()
+    w.writerows(rows)
+  cli("hrl_mjx.train", f"resume={run_dir}", f"total_steps={5 * STEPS_PER_ITER}")
+  after = read_csv(run_dir / "metrics.csv")
+  assert list(after[0]) == kept + cut and len(after) == 5
+  assert [{k: r[k] for k in kept} for r in after[:4]] == [{k: r[k] for k in kept} for r in rows]
+  assert all(r[k] == "" for r in after[:4] for k in cut)
+  assert all(np.isfinite(float(after[4][k])) for k in ("episode_return", "alpha_mean"))
+  assert all(after[4][k] != "" for k in cut)
+
+
 def test_interrupted_write_leaves_previous_checkpoint_loadable(full_run, tmp_path):
   """What kill -9 during a save leaves behind: orbax's temporary folder of the next step."""
   run_dir = tmp_path / "killed"
