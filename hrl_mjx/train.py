@@ -272,7 +272,7 @@ def run(cfg: DictConfig | dict, run_dir: str | None = None, progress: bool = Tru
   bar = tqdm(total=total * per_iter, initial=start * per_iter, unit="step", unit_scale=True,
              disable=not (progress and primary), dynamic_ncols=True, desc=f"{train_cfg.mode} tau={train_cfg.tau}")
   last = time.perf_counter()
-  last_ret = math.nan  # the progress bar's return: the latest finite one
+  last_ret = last_alpha = math.nan  # the progress bar's return and alpha: the latest finished episodes'
   compile_s = None
   saved_at = start if resuming else None
   try:
@@ -313,8 +313,9 @@ def run(cfg: DictConfig | dict, run_dir: str | None = None, progress: bool = Tru
       bar.update(per_iter)
       # Episodes end only every episode_length / unroll iterations: between them, show the last return.
       last_ret = row["episode_return"] if math.isfinite(row["episode_return"]) else last_ret
+      last_alpha = row["episode_alpha_mean"] if math.isfinite(row["episode_alpha_mean"]) else last_alpha
       bar.set_postfix(sps=f"{row['sps']:,.0f}", ret=f"{last_ret:.2f}",
-                      alpha=f"{row['alpha_mean']:.2f}", refresh=False)
+                      alpha=f"{last_alpha:.2f}", refresh=False)
       if stopping:
         bar.close()
         if primary:
