@@ -69,12 +69,13 @@ def _older_fields(mgr, step, abstract) -> list[tuple]:
 
 
 def _restore_older(mgr, step, abstract, like, missing: list[tuple]):
-  """Restore what an older checkpoint holds; the fields it predates start as in `like` (a fresh state)."""
+  """Restore what an older checkpoint holds; the fields it predates start as in `like` (a fresh state), as
+  zeros where `like` is abstract (jax.eval_shape, as evaluate passes it)."""
   meta = mgr.item_metadata(step).tree
   want = ocp.tree.to_flat_dict(abstract)
   target = ocp.tree.from_flat_dict({k: want[k] for k in ocp.tree.to_flat_dict(meta)}, target=meta)
   restored = ocp.tree.to_flat_dict(mgr.restore(step, args=ocp.args.StandardRestore(target)))
-  fresh = ocp.tree.to_flat_dict(_drop_empty(like))
+  fresh = {k: _refill(v, None) for k, v in ocp.tree.to_flat_dict(_drop_empty(like)).items()}
   names = ", ".join(".".join(k) for k in missing)
   absl.logging.warning("checkpoint %s/%s predates %s: those start from a fresh state", mgr.directory, step, names)
   return ocp.tree.from_flat_dict({k: restored[k] if k in restored else fresh[k] for k in want}, target=abstract)

@@ -108,6 +108,11 @@ def test_checkpoint_older_than_a_state_field_restores_the_rest(full_run, tmp_pat
   np.testing.assert_array_equal(restored["runner"]["ep_alpha_start"], 8.0)
   assert_trees_equal({k: v for k, v in restored.items() if k != "runner"}, {k: v for k, v in tree.items() if k != "runner"})
   assert_trees_equal(restored["runner"]["env_state"], tree["runner"]["env_state"])
+  import jax  # evaluate passes an abstract template (jax.eval_shape): the new fields come back as zeros
+
+  abstract, _ = ckpt.restore(jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype), like))
+  np.testing.assert_array_equal(abstract["runner"]["ep_alpha_sum"], 0.0)
+  assert_trees_equal(abstract["runner"]["env_state"], tree["runner"]["env_state"])
   renamed = {**like, "runner": {("T" if k == "t" else k): v for k, v in like["runner"].items()}}
   with pytest.raises(CheckpointError, match="cannot be loaded"):
     ckpt.restore(renamed)
