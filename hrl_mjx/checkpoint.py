@@ -56,22 +56,21 @@ def _spans_devices(tree) -> bool:
   return any(len(x.sharding.device_set) > 1 for x in jax.tree.leaves(tree) if isinstance(x, jax.Array))
 
 
-def _older_fields(mgr, step, abstract) -> list[tuple]:
-  """The leaves of `abstract` that checkpoint `step` lacks, where it lacks only those: a checkpoint
-  written before the state gained fields. Empty where the trees match (or differ otherwise: the plain
-  restore then names the mismatch)."""
+def _older_fields(mgr, step, abstract) -> tuple[list[tuple], object]:
+  """(the leaves of `abstract` that checkpoint `step` lacks, its metadata tree), where it lacks only those:
+  a checkpoint written before the state gained fields. No leaves where the trees match (or differ
+  otherwise: the plain restore then names the mismatch)."""
   try:
-    have = set(ocp.tree.to_flat_dict(mgr.item_metadata(step).tree))
+    meta = mgr.item_metadata(step).tree
   except Exception:  # no readable metadata: the plain restore reports the damage
-    return []
-  want = set(ocp.tree.to_flat_dict(abstract))
-  return sorted(want - have) if have < want else []
+    return [], None
+  have, want = set(ocp.tree.to_flat_dict(meta)), set(ocp.tree.to_flat_dict(abstract))
+  return (sorted(want - have) if have < want else []), meta
 
 
-def _restore_older(mgr, step, abstract, like, missing: list[tuple]):
+def _restore_older(mgr, step, abstract, like, missing: list[tuple], meta):
   """Restore what an older checkpoint holds; the fields it predates start as in `like` (a fresh state), as
   zeros where `like` is abstract (jax.eval_shape, as evaluate passes it)."""
-  meta = mgr.item_metadata(step).tree
   want = ocp.tree.to_flat_dict(abstract)
   target = ocp.tree.from_flat_dict({k: want[k] for k in ocp.tree.to_flat_dict(meta)}, target=meta)
   restored = ocp.tree.to_flat_dict(mgr.restore(step, args=ocp.args.StandardRestore(target)))
@@ -159,9 +158,9 @@ class Checkpointer:
       raise CheckpointError(f"no {which} checkpoint under {mgr.directory}")
     abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, _drop_empty(like))
     try:
-      older = _older_fields(mgr, step, abstract)
+      older, meta = _older_fields(mgr, step, abstract)
       if older:
-        restored = _restore_older(mgr, step, abstract, like, older)
+        restored = _restore_older(mgr, step, abstract, like, older, meta)
       else:
         restored = mgr.restore(step, args=ocp.args.StandardRestore(abstract))
       return jax.tree.map(_refill, like, restored, is_leaf=lambda x: x is None), step
