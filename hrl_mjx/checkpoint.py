@@ -56,26 +56,22 @@ def _spans_devices(tree) -> bool:
   return any(len(x.sharding.device_set) > 1 for x in jax.tree.leaves(tree) if isinstance(x, jax.Array))
 
 
-def _older_fields(mgr, step, abstract) -> tuple[list[tuple], object]:
-  """(the leaves of `abstract` that checkpoint `step` lacks, its metadata tree), where it lacks only those:
-  a checkpoint written before the state gained fields. No leaves where the trees match (or differ
-  otherwise: the plain restore then names the mismatch)."""
+def _restore_older(mgr, step, abstract, like):
+  """Restore a checkpoint written before the state gained fields: what it holds, and the fields it predates
+  as in `like` (a fresh state; zeros where `like` is abstract, as evaluate passes it). None where its tree
+  is not a part of `abstract`'s: the same tree, or one that differs otherwise (the plain restore then names
+  the mismatch), or no readable metadata (the plain restore reports the damage)."""
   try:
     meta = mgr.item_metadata(step).tree
-  except Exception:  # no readable metadata: the plain restore reports the damage
-    return [], None
-  have, want = set(ocp.tree.to_flat_dict(meta)), set(ocp.tree.to_flat_dict(abstract))
-  return (sorted(want - have) if have < want else []), meta
-
-
-def _restore_older(mgr, step, abstract, like, missing: list[tuple], meta):
-  """Restore what an older checkpoint holds; the fields it predates start as in `like` (a fresh state), as
-  zeros where `like` is abstract (jax.eval_shape, as evaluate passes it)."""
-  want = ocp.tree.to_flat_dict(abstract)
-  target = ocp.tree.from_flat_dict({k: want[k] for k in ocp.tree.to_flat_dict(meta)}, target=meta)
+  except Exception:
+    return None
+  have, want = ocp.tree.to_flat_dict(meta), ocp.tree.to_flat_dict(abstract)
+  if not set(have) < set(want):
+    return None
+  target = ocp.tree.from_flat_dict({k: want[k] for k in have}, target=meta)
   restored = ocp.tree.to_flat_dict(mgr.restore(step, args=ocp.args.StandardRestore(target)))
   fresh = {k: _refill(v, None) for k, v in ocp.tree.to_flat_dict(_drop_empty(like)).items()}
-  names = ", ".join(".".join(k) for k in missing)
+  names = ", ".join(".".join(k) for k in sorted(set(want) - set(have)))
   absl.logging.warning("checkpoint %s/%s predates %s: those start from a fresh state", mgr.directory, step, names)
   return ocp.tree.from_flat_dict({k: restored[k] if k in restored else fresh[k] for k in want}, target=abstract)
 
@@ -104,7 +100,7 @@ class Checkpointer:
     # Else orbax's managers would wait at barriers for processes that never call them.
     only_here = (ocp.options.MultiprocessingOptions(primary_host=0, active_processes={0})
                  if distributed.multi_process() else ocp.options.MultiprocessingOptions())
-    # The handler named up front: else item_metadata (_older_fields) is None until the first save or restore.
+    # The handler named up front: else item_metadata (_restore_older) is None until the first save or restore.
     self.latest = ocp.CheckpointManager(
         os.path.join(root, "latest"), item_handlers=ocp.StandardCheckpointHandler(),
         options=ocp.CheckpointManagerOptions(max_to_keep=1, enable_async_checkpointing=False, create=True,
@@ -158,10 +154,8 @@ class Checkpointer:
       raise CheckpointError(f"no {which} checkpoint under {mgr.directory}")
     abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, _drop_empty(like))
     try:
-      older, meta = _older_fields(mgr, step, abstract)
-      if older:
-        restored = _restore_older(mgr, step, abstract, like, older, meta)
-      else:
+      restored = _restore_older(mgr, step, abstract, like)
+      if restored is None:
         restored = mgr.restore(step, args=ocp.args.StandardRestore(abstract))
       return jax.tree.map(_refill, like, restored, is_leaf=lambda x: x is None), step
     except Exception as e:  # orbax raises several types for truncated or foreign files
