@@ -72,6 +72,7 @@ def summarize(wb) -> dict:
       **{f"{k}_rate": float(np.mean(flags[:, i])) for i, k in enumerate(EPISODE_FLAGS)},
       "alpha_start": float(alpha[0].mean()), "alpha_end": float(alpha[-1].mean()),
       "final_hand_object_dist": float(np.mean(wb.info["hand_object_dist"][-1])),
+      "final_finger_dist": float(np.mean(wb.info["finger_dist"][-1])),
   }
 
 

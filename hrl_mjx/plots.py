@@ -119,8 +119,9 @@ def _groups(runs: Runs) -> dict[str, list[str]]:
   return {"": expand_runs(runs)}
 
 
-def seed_curve(runs: list[str], y: str, x: str = "episodes", band: str = "minmax"):
-  """(x, mean, low, high) of column `y` over the seeds `runs`, on the x values all of them reached.
+def seed_curve(runs: list, y: str, x: str = "episodes", band: str = "minmax"):
+  """(x, mean, low, high) of column `y` over the seeds `runs` (run folders, or their `read_metrics`
+  columns), on the x values all of them reached.
 
   Rows where `y` is NaN (no episode finished in that iteration) are dropped before interpolating.
   band: minmax (the seeds' range) or std (mean +- one standard deviation).
@@ -129,7 +130,7 @@ def seed_curve(runs: list[str], y: str, x: str = "episodes", band: str = "minmax
     raise ValueError(f"band={band!r} is invalid: must be one of {', '.join(BANDS)}")
   curves = []
   for run in runs:
-    m = read_metrics(run)
+    m = run if isinstance(run, dict) else read_metrics(run)
     ok = np.isfinite(m[y]) & np.isfinite(m[x])
     if ok.any():
       curves.append((m[x][ok], m[y][ok]))
@@ -181,10 +182,6 @@ def plot_return(runs: Runs, out=None, band: str = "minmax", ax=None, title: str 
   return _finish(fig, ax, out, legend=True)
 
 
-def _has_column(members: list[str], key: str) -> bool:
-  return all(key in read_metrics(r) for r in members)
-
-
 def plot_alpha_training(runs: Runs, out=None, ax=None, title: str = "Manager's alpha during training") -> Figure:
   """alpha over training episodes.
 
@@ -197,10 +194,11 @@ def plot_alpha_training(runs: Runs, out=None, ax=None, title: str = "Manager's a
   groups = _groups(runs)
   ends = False
   for label, members in groups.items():
-    if _has_column(members, "episode_alpha_mean"):
+    n, members = len(members), [read_metrics(r) for r in members]
+    if all("episode_alpha_mean" in m for m in members):
       x, mean, lo, hi = seed_curve(members, "episode_alpha_mean")
       line, = ax.plot(x, mean, label=label or "episode mean")
-      if len(members) > 1:
+      if n > 1:
         ax.fill_between(x, lo, hi, color=line.get_color(), alpha=0.25, lw=0, label=None if label else "min/max")
       for key, style in (("episode_alpha_start", "--"), ("episode_alpha_end", ":")):
         x, mean, _, _ = seed_curve(members, key)
@@ -256,8 +254,10 @@ def summary_table(runs: Runs, last_frac: float = 0.25) -> list[dict]:
   for label, members in _groups(runs).items():
     finals = {k: [] for k in ("episode_return", "alpha_mean", "success_rate")}
     evals = {k: [] for k in ("eval_success_rate", "eval_episode_return")}
+    env_steps = None
     for run in members:
       m = read_metrics(run)
+      env_steps = int(m["env_steps"][-1]) if env_steps is None else env_steps
       for k in finals:
         col = "episode_alpha_mean" if k == "alpha_mean" and "episode_alpha_mean" in m else k
         finals[k].append(tail_mean(m, col, last_frac))
@@ -267,7 +267,7 @@ def summary_table(runs: Runs, last_frac: float = 0.25) -> list[dict]:
           s = json.load(f)
         evals["eval_success_rate"].append(s["success_rate"])
         evals["eval_episode_return"].append(s["episode_return"])
-    row = {"setting": label, "runs": len(members), "env_steps": int(read_metrics(members[0])["env_steps"][-1])}
+    row = {"setting": label, "runs": len(members), "env_steps": env_steps}
     row["return"] = float(np.nanmean(finals["episode_return"]))
     row["return_std"] = float(np.nanstd(finals["episode_return"]))
     row["alpha_mean"] = float(np.nanmean(finals["alpha_mean"]))
