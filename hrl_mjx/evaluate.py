@@ -29,8 +29,11 @@ def check_run(run_dir: str, checkpoint: str = "latest") -> None:
     raise UsageError(f"run_dir={run_dir!r} is invalid: must be a run folder with config.yaml and checkpoints/{checkpoint}")
 
 
-def load_run(run_dir: str, checkpoint: str = "latest", near_start: float | None = 0.0):
+def load_run(run_dir: str, checkpoint: str = "latest", near_start: float | None = 0.0, env_cls=None):
   """(trainer, state, step): the run's trainer, rebuilt from its config.yaml, and its checkpoint.
+
+  env_cls: the env class to build the trainer on (default GraspEnv); a GraspEnv subclass that changes
+  what the policy's actions do probes a trained policy (benchmarks/claw_probe.py).
 
   near_start: the env's share of episodes starting near the object, in the trainer's episodes
   (evaluate, render); 0 (default): the paper's home starts, whatever the run trained on; None: as trained.
@@ -50,7 +53,7 @@ def load_run(run_dir: str, checkpoint: str = "latest", near_start: float | None 
   from hrl_mjx.trainer import make_trainer
 
   enable_compilation_cache()
-  trainer = make_trainer(GraspEnv(env_cfg), train_cfg)
+  trainer = make_trainer((env_cls or GraspEnv)(env_cfg), train_cfg)
   ckpt = Checkpointer(run_dir)
   state, step = ckpt.restore(jax.eval_shape(trainer.init, jax.random.PRNGKey(train_cfg.seed)), which=checkpoint)
   ckpt.close()

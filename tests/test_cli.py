@@ -43,6 +43,7 @@ def test_evaluate_writes_alpha_trace_and_summary(trained):
   summary = json.load(open(os.path.join(trained, "eval", "summary.json")))
   assert summary["episodes"] == 3 and 0 <= summary["success_rate"] <= 1 and summary["step"] == ITERS
   assert summary["near_start"] == 0.0  # the paper's home starts
+  assert 0.01 - 1e-3 <= summary["final_finger_dist"] <= 0.09 + 1e-3  # fingertip sites: 1 cm closed, 9 cm open
 
 
 def test_evaluate_can_sample_the_actions_as_training_does(trained, tmp_path):

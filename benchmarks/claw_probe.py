@@ -1,0 +1,116 @@
+"""Would closing the claw have paid? A trained policy's deterministic episodes, as learned and with its
+claw command overridden to "closed" from the first step the hand is within --radius of the object.
+
+    python benchmarks/claw_probe.py RUN_DIR [RUN_DIR ...] --episodes 128
+
+The question behind it (issue 4): the paper's reacher arrives and never grips, and so do our runs whose
+manager sends alpha to 0, though alpha = 0 pays eq. 16's gripper reward only, whose c3 d(FT1, FT2) term
+asks for a closed claw. Three variants of each run, same episodes (same key):
+
+- learned: the policy as trained (evaluate's episodes);
+- close: the claw forced shut from the first step within --radius (sticky), the arm still the policy's;
+- close_hold: the same, and the arm's command frozen at its value on that step (joint targets held;
+  in cartesian mode no further hand moves).
+
+Columns: reach / grasp / lift rates (ever in the episode), held-at-the-end success, the task return,
+the eq. 15 and eq. 16 rewards summed over the episode, the blended reward with the manager's alpha, the
+share of steps inside eq. 16's eps bonus radius, and the final claw width. A variant whose eq. 16
+return is lower than the learned one's says that, from where the policy puts the hand, closing does not
+pay under the paper's gripper reward.
+"""
+
+import argparse
+import os
+import sys
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(__file__))
+from common import report  # noqa: E402
+
+from hrl_mjx.envs import GraspEnv  # noqa: E402
+from hrl_mjx.evaluate import load_run, summarize  # noqa: E402
+
+VARIANTS = ("learned", "close", "close_hold")
+
+
+def claw_override(hold_arm: bool, radius: float):
+  """A GraspEnv subclass whose claw closes (and, with hold_arm, whose arm stops) from the first step
+  the hand is within `radius` of the object."""
+
+  class ClawOverride(GraspEnv):
+
+    def reset(self, rng):
+      s = super().reset(rng)
+      return s.replace(info=s.info | {"probe_on": jnp.zeros(()), "probe_action": jnp.zeros(self.action_size)})
+
+    def step(self, state, action):
+      on_before = state.info["probe_on"] > 0
+      on = on_before | (state.metrics["hand_object_dist"] < radius)
+      held = jnp.where(on & ~on_before, action, state.info["probe_action"])  # the action of the first step on
+      if self._cartesian:
+        held = held.at[:-1].set(0.0)  # a cartesian action moves the hand target: no move holds it
+      forced = (held if hold_arm else action).at[-1].set(-1.0)  # -1: the claw's closed end
+      s = super().step(state, jnp.where(on, forced, action))
+      return s.replace(info=s.info | {"probe_on": on.astype(jnp.float32), "probe_action": held})
+
+  return ClawOverride
+
+
+def probe(run_dir: str, variant: str, episodes: int, radius: float, seed: int = 12345) -> dict:
+  """evaluate.summarize's figures of one variant, plus the sub-task returns and the eps-radius share."""
+  env_cls = None if variant == "learned" else claw_override(variant == "close_hold", radius)
+  trainer, state, _ = load_run(run_dir, env_cls=env_cls)
+  wb, _ = jax.jit(trainer.evaluate, static_argnums=(2, 3, 4))(state, jax.random.PRNGKey(seed), episodes, False, False)
+  wb = jax.device_get(wb)
+  s = summarize(wb)
+  sub, alpha = np.asarray(wb.info["subtask_rewards"]), np.asarray(wb.alpha)  # [T, E, 2], [T, E]
+  eps = trainer.env.config.reach_eps
+  return {"run": run_dir, "variant": variant, "reached": s["reached_rate"], "grasped": s["grasped_rate"],
+          "lifted": s["lifted_rate"], "success": s["success_rate"], "task_return": s["episode_return"],
+          "reacher_return": float(sub[..., 0].sum(0).mean()), "gripper_return": float(sub[..., 1].sum(0).mean()),
+          "blended_return": float((alpha * sub[..., 0] + (1 - alpha) * sub[..., 1]).sum(0).mean()),
+          "within_eps": float(np.mean(np.asarray(wb.info["hand_object_dist"]) < eps)),
+          "final_claw_cm": 100 * s["final_finger_dist"], "alpha_mean": float(alpha.mean())}
+
+
+def main(argv=None) -> int:
+  p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+  p.add_argument("runs", nargs="+", help="run folders (config.yaml and checkpoints/latest)")
+  p.add_argument("--episodes", type=int, default=128)
+  p.add_argument("--radius", type=float, default=None, help="metres; default: the run's env.reach_eps")
+  p.add_argument("--variants", default=",".join(VARIANTS), help=f"comma-separated, of {', '.join(VARIANTS)}")
+  p.add_argument("--out", default=None, help="JSON path (default benchmarks/results/claw_probe_<platform>.json)")
+  a = p.parse_args(argv)
+  variants = a.variants.split(",")
+  bad = [v for v in variants if v not in VARIANTS]
+  if bad:
+    p.error(f"--variants={bad[0]!r} is invalid: must be among {', '.join(VARIANTS)}")
+  if a.episodes <= 0:
+    p.error(f"--episodes={a.episodes} is invalid: must be > 0")
+  if a.radius is not None and a.radius <= 0:
+    p.error(f"--radius={a.radius} is invalid: must be > 0")
+  from hrl_mjx.evaluate import check_run
+  from hrl_mjx.train import UsageError
+  for run in a.runs:
+    try:
+      check_run(run)
+    except UsageError as e:
+      p.error(str(e))
+  rows = []
+  for run in a.runs:
+    radius = a.radius
+    if radius is None:
+      from omegaconf import OmegaConf
+      radius = float(OmegaConf.load(os.path.join(run, "config.yaml")).env.reach_eps)
+    rows += [probe(run, v, a.episodes, radius) | {"radius": radius} for v in variants]
+  table = [{"run": os.path.basename(os.path.normpath(r["run"])) if len(a.runs) == 1 else r["run"],
+            **{k: round(v, 3) if isinstance(v, float) else v for k, v in r.items() if k != "run"}} for r in rows]
+  report("claw_probe", rows, a.out, table=table, episodes=a.episodes)
+  return 0
+
+
+if __name__ == "__main__":
+  sys.exit(main())

@@ -1,0 +1,39 @@
+"""benchmarks/claw_probe.py: a trained policy with its claw forced shut (and its arm held)."""
+
+import json
+import os
+import sys
+
+import pytest
+
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "benchmarks"))
+import claw_probe  # noqa: E402
+
+
+def test_probe_closes_the_claw_and_holds_the_arm(trained, tmp_path):
+  """A radius wider than the workspace turns the override on at the first step: the claw ends shut on
+  nothing (the fingertip sites 1 cm apart), and holding the arm changes where the hand goes."""
+  out = tmp_path / "probe.json"
+  assert claw_probe.main([trained, "--episodes", "2", "--radius", "10", "--variants", "close,close_hold",
+                          "--out", str(out)]) == 0
+  rows = {r["variant"]: r for r in json.load(open(out))["rows"]}
+  assert set(rows) == {"close", "close_hold"} and all(r["radius"] == 10 for r in rows.values())
+  for r in rows.values():
+    assert r["final_claw_cm"] < 1.5 and r["grasped"] == 0.0
+  assert rows["close"]["reacher_return"] != rows["close_hold"]["reacher_return"]
+
+
+@pytest.mark.parametrize("argv, message", [(["--variants", "close,open"], "--variants='open' is invalid"),
+                                           (["--episodes", "0"], "--episodes=0 is invalid"),
+                                           (["--radius", "-1"], "--radius=-1.0 is invalid")])
+def test_probe_refuses_bad_arguments_before_loading(trained, tmp_path, capsys, argv, message):
+  with pytest.raises(SystemExit) as e:
+    claw_probe.main([trained, "--out", str(tmp_path / "x.json"), *argv])
+  assert e.value.code == 2 and message in capsys.readouterr().err
+  assert not (tmp_path / "x.json").exists()
+
+
+def test_probe_refuses_a_folder_without_a_run(tmp_path, capsys):
+  with pytest.raises(SystemExit) as e:
+    claw_probe.main([str(tmp_path), "--out", str(tmp_path / "x.json")])
+  assert e.value.code == 2 and "run_dir=" in capsys.readouterr().err
