@@ -198,12 +198,19 @@ def widen_csv(path: str, fields: list[str] | None, row: dict) -> list[str]:
     with open(path) as f:
       old = list(csv.DictReader(f))
   fields = (fields or []) + [k for k in row if k not in (fields or [])]
-  with open(path + ".tmp", "w", newline="") as f:
-    w = csv.DictWriter(f, fieldnames=fields)
-    w.writeheader()
-    w.writerows(old)
-  os.replace(path + ".tmp", path)  # a kill mid-write leaves the old file whole
+  rewrite_csv(path, fields, old)
   return fields
+
+
+def rewrite_csv(path: str, fields: list[str] | None, rows: list[dict]) -> None:
+  """`path` holding the header `fields` and `rows` (an empty file for no fields), replaced atomically:
+  a kill mid-write leaves the old file whole."""
+  with open(path + ".tmp", "w", newline="") as f:
+    if fields:
+      w = csv.DictWriter(f, fieldnames=fields)
+      w.writeheader()
+      w.writerows(rows)
+  os.replace(path + ".tmp", path)
 
 
 def run(cfg: DictConfig | dict, run_dir: str | None = None, progress: bool = True) -> tuple[str, list[dict[str, Any]]]:
@@ -259,11 +266,7 @@ def run(cfg: DictConfig | dict, run_dir: str | None = None, progress: bool = Tru
     with open(csv_path) as f:
       kept = [r for r in csv.DictReader(f) if int(r["iteration"]) <= start]
     fields = list(kept[0]) if kept else None
-    with open(csv_path, "w", newline="") as f:  # drop rows logged after the checkpoint
-      if fields:
-        w = csv.DictWriter(f, fieldnames=fields)
-        w.writeheader()
-        w.writerows(kept)
+    rewrite_csv(csv_path, fields, kept)  # drop rows logged after the checkpoint
     episodes = float(kept[-1]["episodes"]) if kept else 0.0
   if resuming:
     episodes = float(distributed.broadcast(np.asarray(episodes), primary))  # process 0 read the CSV

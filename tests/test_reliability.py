@@ -190,3 +190,17 @@ def test_cpu_scheduler_flag_is_added_unless_set(flags, expected):
   out = subprocess.run([sys.executable, "-c", "import os, hrl_mjx; print(os.environ['XLA_FLAGS'])"], env=env,
                        capture_output=True, text=True, check=True).stdout.strip()
   assert out == expected
+
+
+def test_a_failed_metrics_rewrite_leaves_the_old_file_whole(tmp_path):
+  """Resuming rewrites metrics.csv (rows after the checkpoint dropped, new columns added): a write that
+  fails half-way must leave the file as it was, not truncated."""
+  from hrl_mjx.train import rewrite_csv
+
+  path = str(tmp_path / "metrics.csv")
+  rewrite_csv(path, ["iteration", "episode_return"], [{"iteration": 1, "episode_return": 2.5}])
+  before = open(path).read()
+  assert before.splitlines() == ["iteration,episode_return", "1,2.5"]
+  with pytest.raises(ValueError):  # the second row has a key outside the header: DictWriter raises mid-write
+    rewrite_csv(path, ["iteration", "episode_return"], [{"iteration": 1, "episode_return": 3.0}, {"sps": 1.0}])
+  assert open(path).read() == before
