@@ -12,7 +12,8 @@ asks for a closed claw. Three variants of each run, same episodes (same key):
 - close_hold: the same, and the arm's command frozen at its value on that step (joint targets held;
   in cartesian mode no further hand moves).
 
-Columns: reach / grasp / lift rates (ever in the episode), held-at-the-end success, the task return,
+Columns: reach / grasp / enclosed (grasped with the box between the pads, see evaluate.summarize) /
+lift rates (ever in the episode), held-at-the-end success, the task return,
 the eq. 15 and eq. 16 rewards summed over the episode, the blended reward with the manager's alpha, the
 share of steps inside eq. 16's eps bonus radius, and the final claw width. A variant whose eq. 16
 return is lower than the learned one's says that, from where the policy puts the hand, closing does not
@@ -69,7 +70,7 @@ def probe(run_dir: str, variant: str, episodes: int, radius: float, seed: int = 
   sub, alpha = np.asarray(wb.info["subtask_rewards"]), np.asarray(wb.alpha)  # [T, E, 2], [T, E]
   eps = trainer.env.config.reach_eps
   return {"run": run_dir, "variant": variant, "reached": s["reached_rate"], "grasped": s["grasped_rate"],
-          "lifted": s["lifted_rate"], "success": s["success_rate"], "task_return": s["episode_return"],
+          "enclosed": s["enclosed_rate"], "lifted": s["lifted_rate"], "success": s["success_rate"], "task_return": s["episode_return"],
           "reacher_return": float(sub[..., 0].sum(0).mean()), "gripper_return": float(sub[..., 1].sum(0).mean()),
           "blended_return": float((alpha * sub[..., 0] + (1 - alpha) * sub[..., 1]).sum(0).mean()),
           "within_eps": float(np.mean(np.asarray(wb.info["hand_object_dist"]) < eps)),

@@ -60,19 +60,29 @@ def load_run(run_dir: str, checkpoint: str = "latest", near_start: float | None 
   return trainer, state, step
 
 
+ENCLOSED_WIDTH = 0.03  # metres between the fingertip sites (the pads' inner faces): 4 cm round the box, 1 cm shut
+
+
 def summarize(wb) -> dict:
-  """Success rates, return and alpha of a batch of evaluation episodes (a host WorkerBatch [T, episodes])."""
+  """Success rates, return and alpha of a batch of evaluation episodes (a host WorkerBatch [T, episodes]).
+
+  enclosed_rate: the share of episodes with a step where both pads touch the box (`grasped`) with the
+  claw at least ENCLOSED_WIDTH open, i.e. the box between the pads. `grasped` alone also counts a shut
+  claw whose two pads rest on one face of the box.
+  """
   import numpy as np
 
   from hrl_mjx.rollout import EPISODE_FLAGS
 
   alpha = np.asarray(wb.alpha)  # [T, episodes]
   flags = np.asarray(wb.info["ep_flags"])[-1]  # ever reached / grasped / lifted
+  enclosed = (np.asarray(wb.info["grasped"]) > 0) & (np.asarray(wb.info["finger_dist"]) >= ENCLOSED_WIDTH)
   return {
       "episodes": int(alpha.shape[1]), "episode_length": int(alpha.shape[0]),
       "episode_return": float(np.mean(wb.info["ep_task_return"][-1])),
       "success_rate": float(np.mean(wb.info["success"][-1])),
       **{f"{k}_rate": float(np.mean(flags[:, i])) for i, k in enumerate(EPISODE_FLAGS)},
+      "enclosed_rate": float(np.mean(enclosed.any(0))),
       "alpha_start": float(alpha[0].mean()), "alpha_end": float(alpha[-1].mean()),
       "final_hand_object_dist": float(np.mean(wb.info["hand_object_dist"][-1])),
       "final_finger_dist": float(np.mean(wb.info["finger_dist"][-1])),

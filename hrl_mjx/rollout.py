@@ -142,7 +142,7 @@ def make_rollout(env: Env, cfg: TrainConfig, worker: Level, manager: Level | Non
       r = Runner(nstate, t, r.ended | done, r.ep_task_return + live * r_task,
                  r.ep_blended_return + live * r_blend, jnp.maximum(r.ep_flags, flags * live[:, None]),
                  r.ep_alpha_sum + live * alpha, jnp.where(r.t == 0, alpha, r.ep_alpha_start))
-      info = {k: nstate.metrics[k] for k in ("hand_object_dist", "finger_dist", "success") if k in nstate.metrics}
+      info = {k: nstate.metrics[k] for k in ("hand_object_dist", "finger_dist", "grasped", "success") if k in nstate.metrics}
       if "subtask_rewards" in nstate.info:
         info["subtask_rewards"] = nstate.info["subtask_rewards"]
       info |= {"episode_done": done, "ep_task_return": r.ep_task_return,

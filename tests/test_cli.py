@@ -44,6 +44,7 @@ def test_evaluate_writes_alpha_trace_and_summary(trained):
   assert summary["episodes"] == 3 and 0 <= summary["success_rate"] <= 1 and summary["step"] == ITERS
   assert summary["near_start"] == 0.0  # the paper's home starts
   assert 0.01 - 1e-3 <= summary["final_finger_dist"] <= 0.09 + 1e-3  # fingertip sites: 1 cm closed, 9 cm open
+  assert 0 <= summary["enclosed_rate"] <= summary["grasped_rate"]  # a grasp with the box between the pads
 
 
 def test_evaluate_can_sample_the_actions_as_training_does(trained, tmp_path):
@@ -127,3 +128,22 @@ def test_existing_run_is_not_overwritten(trained):
   proc = cli("hrl_mjx.train", *TINY, f"run_dir={trained}", check=False)
   assert proc.returncode == 2 and "already holds a run" in proc.stderr
   assert open(os.path.join(trained, "metrics.csv")).read() == before
+
+
+def test_enclosed_counts_only_a_grasp_with_the_box_between_the_pads():
+  """Two episodes whose pads both touch the box: one with the claw round it (4 cm), one shut (1 cm) on
+  its top face. Both count as grasped; only the first as enclosed."""
+  from types import SimpleNamespace
+
+  from hrl_mjx.evaluate import summarize
+
+  T = 4
+  touch = np.array([[0, 0], [1, 1], [1, 1], [0, 0]], np.float32)  # [T, episodes]
+  flags = np.zeros((T, 2, 3), np.float32)
+  flags[1:, :, 1] = 1.0  # ever grasped from step 1
+  info = {"grasped": touch, "finger_dist": np.array([[0.09, 0.09], [0.04, 0.01], [0.04, 0.01], [0.09, 0.01]]),
+          "ep_flags": flags, "ep_task_return": np.ones((T, 2)), "success": np.zeros((T, 2)),
+          "hand_object_dist": np.full((T, 2), 0.05)}
+  s = summarize(SimpleNamespace(alpha=np.full((T, 2), 0.5), info=info))
+  assert s["grasped_rate"] == 1.0 and s["enclosed_rate"] == 0.5
+  assert s["final_finger_dist"] == pytest.approx(0.05)
