@@ -66,7 +66,7 @@ def probe(run_dir: str, variant: str, episodes: int, radius: float, seed: int = 
   trainer, state, _ = load_run(run_dir, env_cls=env_cls)
   wb, _ = jax.jit(trainer.evaluate, static_argnums=(2, 3, 4))(state, jax.random.PRNGKey(seed), episodes, False, False)
   wb = jax.device_get(wb)
-  s = summarize(wb)
+  s = summarize(wb, trainer.env.enclosed_width)
   sub, alpha = np.asarray(wb.info["subtask_rewards"]), np.asarray(wb.alpha)  # [T, E, 2], [T, E]
   eps = trainer.env.config.reach_eps
   return {"run": run_dir, "variant": variant, "reached": s["reached_rate"], "grasped": s["grasped_rate"],

@@ -125,7 +125,7 @@ def run_cell(name: str, overrides: list[str], seeds: int, eval_episodes: int, ou
     ckpt.save(iters, jax.tree.map(lambda x, i=i: x[i], states))
     ckpt.close()
     wb_s = jax.tree.map(lambda x, i=i: x[i], wb)
-    summary = {"run_dir": os.path.abspath(folder), "step": iters * per_iter} | summarize(wb_s)
+    summary = {"run_dir": os.path.abspath(folder), "step": iters * per_iter} | summarize(wb_s, trainer.env.enclosed_width)
     write_eval(folder, summary, np.asarray(wb_s.alpha))
     seed_rows.append(summary)
   total = train_cfg.num_iterations * per_iter * seeds

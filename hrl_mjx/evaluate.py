@@ -60,15 +60,13 @@ def load_run(run_dir: str, checkpoint: str = "latest", near_start: float | None 
   return trainer, state, step
 
 
-ENCLOSED_WIDTH = 0.03  # metres between the fingertip sites (the pads' inner faces): 4 cm round the box, 1 cm shut
-
-
-def summarize(wb) -> dict:
+def summarize(wb, enclosed_width: float) -> dict:
   """Success rates, return and alpha of a batch of evaluation episodes (a host WorkerBatch [T, episodes]).
 
   enclosed_rate: the share of episodes with a step where both pads touch the box (`grasped`) with the
-  claw at least ENCLOSED_WIDTH open, i.e. the box between the pads. `grasped` alone also counts a shut
-  claw whose two pads rest on one face of the box.
+  fingertips at least `enclosed_width` apart (GraspEnv.enclosed_width: 2.5 cm for the 4 cm box, whose
+  claw shuts at 1 cm), i.e. the box between the pads. `grasped` alone also counts a shut claw whose two
+  pads rest on one face of the box.
   """
   import numpy as np
 
@@ -76,7 +74,7 @@ def summarize(wb) -> dict:
 
   alpha = np.asarray(wb.alpha)  # [T, episodes]
   flags = np.asarray(wb.info["ep_flags"])[-1]  # ever reached / grasped / lifted
-  enclosed = (np.asarray(wb.info["grasped"]) > 0) & (np.asarray(wb.info["finger_dist"]) >= ENCLOSED_WIDTH)
+  enclosed = (np.asarray(wb.info["grasped"]) > 0) & (np.asarray(wb.info["finger_dist"]) >= enclosed_width)
   return {
       "episodes": int(alpha.shape[1]), "episode_length": int(alpha.shape[0]),
       "episode_return": float(np.mean(wb.info["ep_task_return"][-1])),
@@ -130,7 +128,7 @@ def evaluate(run_dir: str, episodes: int = 16, seed: int = 12345, checkpoint: st
   summary = {"run_dir": os.path.abspath(run_dir), "checkpoint": checkpoint, "step": int(step),
              "near_start": trainer.env.config.near_start, "held_start": trainer.env.config.held_start,
              "sampled": sample}
-  summary |= summarize(jax.device_get(wb))
+  summary |= summarize(jax.device_get(wb), trainer.env.enclosed_width)
   write_eval(run_dir, summary, np.asarray(wb.alpha), eval_folder(checkpoint, sample))
   return summary
 

@@ -144,6 +144,6 @@ def test_enclosed_counts_only_a_grasp_with_the_box_between_the_pads():
   info = {"grasped": touch, "finger_dist": np.array([[0.09, 0.09], [0.04, 0.01], [0.04, 0.01], [0.09, 0.01]]),
           "ep_flags": flags, "ep_task_return": np.ones((T, 2)), "success": np.zeros((T, 2)),
           "hand_object_dist": np.full((T, 2), 0.05)}
-  s = summarize(SimpleNamespace(alpha=np.full((T, 2), 0.5), info=info))
+  s = summarize(SimpleNamespace(alpha=np.full((T, 2), 0.5), info=info), enclosed_width=0.025)
   assert s["grasped_rate"] == 1.0 and s["enclosed_rate"] == 0.5
   assert s["final_finger_dist"] == pytest.approx(0.05)

@@ -130,14 +130,20 @@ def test_only_pads_object_and_table_can_touch(env, rollout):
 def test_scripted_grasp_and_lift(env, batch_reset, batch_step):
   policy = jax.jit(jax.vmap(lambda s: scripted_action(env, s)))
   state = batch_reset(jax.random.PRNGKey(7))
-  grasped_at, heights = [], []
+  grasped_at, heights, widths = [], [], []
   for _ in range(200):  # 4 s: approach, descend, close, lift, hold
     state = batch_step(state, policy(state))
     grasped_at.append(np.asarray(state.metrics["grasped"]))
     heights.append(np.asarray(state.metrics["object_height"]))
+    widths.append(np.asarray(state.metrics["finger_dist"]))
   assert np.all(np.asarray(state.metrics["success"]) == 1.0), "every env must end grasped and lifted"
   assert np.min(heights[-1]) >= env.config.lift_height
   assert np.all(np.stack(grasped_at)[:60] == 0)  # not grasped while still approaching
+  # A held box sits between the pads: evaluate's enclosed_rate counts it (2.5 cm for the 4 cm box, shut at 1 cm).
+  # (Not on the first step of contact: the closing pads first sink about 1 cm into each face.)
+  assert env.enclosed_width == pytest.approx(0.025, abs=1e-4)
+  assert np.all(widths[-1] >= env.enclosed_width)
+  assert np.all(((np.stack(grasped_at) > 0) & (np.stack(widths) >= env.enclosed_width)).any(0))
 
 
 def test_nan_physics_ends_episode_only(env, batch_reset, batch_step):

@@ -220,6 +220,12 @@ class GraspEnv(Env):
     open_claw.qpos[NUM_ARM_JOINTS : self._nq_robot] = FINGER_OPEN
     mujoco.mj_kinematics(m, open_claw)
     self._open_width = float(np.linalg.norm(open_claw.site_xpos[self._ft1] - open_claw.site_xpos[self._ft2]))
+    open_claw.qpos[NUM_ARM_JOINTS : self._nq_robot] = 0.0
+    mujoco.mj_kinematics(m, open_claw)
+    shut_width = float(np.linalg.norm(open_claw.site_xpos[self._ft1] - open_claw.site_xpos[self._ft2]))
+    # Fingertips at least this far apart while both pads touch the object: the object is between the
+    # pads (their inner faces are about its width apart), not under a shut claw (halfway from shut to that).
+    self.enclosed_width = 0.5 * (shut_width + 2 * float(m.geom("object").size[:2].min()))
     # Held starts: the finger opening at which each pad's surface is 1 mm inside the object's face.
     pad = m.geom("pad1")
     self._held_finger = float(m.geom("object").size[1] - abs(pad.pos[1]) + pad.size[0] - 1e-3)
