@@ -27,12 +27,14 @@ import sys
 import jax
 import jax.numpy as jnp
 import numpy as np
+from omegaconf import OmegaConf
 
 sys.path.insert(0, os.path.dirname(__file__))
 from common import report  # noqa: E402
 
 from hrl_mjx.envs import GraspEnv  # noqa: E402
-from hrl_mjx.evaluate import load_run, summarize  # noqa: E402
+from hrl_mjx.evaluate import check_run, load_run, summarize  # noqa: E402
+from hrl_mjx.train import UsageError  # noqa: E402
 
 VARIANTS = ("learned", "close", "close_hold")
 
@@ -93,8 +95,6 @@ def main(argv=None) -> int:
     p.error(f"--episodes={a.episodes} is invalid: must be > 0")
   if a.radius is not None and a.radius <= 0:
     p.error(f"--radius={a.radius} is invalid: must be > 0")
-  from hrl_mjx.evaluate import check_run
-  from hrl_mjx.train import UsageError
   for run in a.runs:
     try:
       check_run(run)
@@ -104,7 +104,6 @@ def main(argv=None) -> int:
   for run in a.runs:
     radius = a.radius
     if radius is None:
-      from omegaconf import OmegaConf
       radius = float(OmegaConf.load(os.path.join(run, "config.yaml")).env.reach_eps)
     rows += [probe(run, v, a.episodes, radius) | {"radius": radius} for v in variants]
   table = [{"run": os.path.basename(os.path.normpath(r["run"])) if len(a.runs) == 1 else r["run"],

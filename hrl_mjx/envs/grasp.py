@@ -216,13 +216,15 @@ class GraspEnv(Env):
     self._pad_contacts = [np.flatnonzero(np.all(np.sort(geoms, axis=1) == sorted((p, obj)), axis=1)) for p in pads]
     if any(len(ids) == 0 for ids in self._pad_contacts):
       raise ValueError("arm_claw.xml: pads and object must be able to collide")
-    open_claw = mujoco.MjData(m)
-    open_claw.qpos[NUM_ARM_JOINTS : self._nq_robot] = FINGER_OPEN
-    mujoco.mj_kinematics(m, open_claw)
-    self._open_width = float(np.linalg.norm(open_claw.site_xpos[self._ft1] - open_claw.site_xpos[self._ft2]))
-    open_claw.qpos[NUM_ARM_JOINTS : self._nq_robot] = 0.0
-    mujoco.mj_kinematics(m, open_claw)
-    shut_width = float(np.linalg.norm(open_claw.site_xpos[self._ft1] - open_claw.site_xpos[self._ft2]))
+    claw = mujoco.MjData(m)
+
+    def claw_width(finger: float) -> float:  # fingertip distance with both fingers at `finger`
+      claw.qpos[NUM_ARM_JOINTS : self._nq_robot] = finger
+      mujoco.mj_kinematics(m, claw)
+      return float(np.linalg.norm(claw.site_xpos[self._ft1] - claw.site_xpos[self._ft2]))
+
+    self._open_width = claw_width(FINGER_OPEN)
+    shut_width = claw_width(0.0)
     # Fingertips at least this far apart while both pads touch the object: the object is between the
     # pads (their inner faces are about its width apart), not under a shut claw (halfway from shut to that).
     self.enclosed_width = 0.5 * (shut_width + 2 * float(m.geom("object").size[:2].min()))
