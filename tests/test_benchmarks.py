@@ -167,3 +167,17 @@ def test_sweep_summary_pools_the_seeds_of_a_cell_across_sweeps(tmp_path):
     tau_sweep.main(["--summarize", str(b), str(tmp_path / "c"), "--out", str(tmp_path / "sum2")])
   with pytest.raises(SystemExit, match="is not a folder"):
     tau_sweep.main(["--summarize", str(tmp_path / "missing"), "--out", str(tmp_path / "sum3")])
+
+
+def test_pad_contact_a_damped_claw_sinks_less_into_the_box_and_still_lifts_it(tmp_path):
+  """MuJoCo's C engine (no compile): the scene file's claw reaches the box in about one control step and sinks its pads
+  about 1 cm into each face; at finger_damping 20 it takes longer and sinks less; both lift the box."""
+  from benchmarks import pad_contact
+
+  out = tmp_path / "pad.json"
+  fast, slow = pad_contact.main(["--engine", "mujoco", "--damping", "1", "20", "--offsets", "0", "--out", str(out)])
+  assert (fast["finger_damping"], slow["finger_damping"]) == (1.0, 20.0)
+  assert fast["contact_ms"] < slow["contact_ms"] <= 100
+  assert fast["sink_mm"] > 8 and 1 < slow["sink_mm"] < 6, (fast, slow)
+  assert fast["lift_cm"] > 4 and slow["lift_cm"] > 4
+  assert json.loads(out.read_text())["rows"] == [fast, slow]

@@ -9,7 +9,7 @@ import pytest
 
 from hrl_mjx import rewards
 from hrl_mjx.envs import GraspConfig, GraspEnv, default_config
-from hrl_mjx.envs.grasp import WORKSPACE_LO
+from hrl_mjx.envs.grasp import NUM_ARM_JOINTS, WORKSPACE_LO
 from hrl_mjx.envs.scripted import scripted_action
 
 from conftest import BATCH
@@ -285,7 +285,7 @@ def test_held_start_puts_the_object_between_the_closed_pads():
                                         ("near_start", 1.5), ("near_noise", -0.01), ("held_start", 1.5),
                                         ("held_height", 0.005), ("solver", "pgs"), ("solver", ["newton"]), ("solver_iterations", 0),
                                         ("solver_iterations", 10**10),
-                                        ("ls_iterations", 2.5)])
+                                        ("ls_iterations", 2.5), ("finger_damping", -1.0)])
 def test_config_refuses_bad_values(key, value):
   with pytest.raises(ValueError, match=f"env.{key}"):
     dataclasses.replace(GraspConfig(), **{key: value})
@@ -303,3 +303,14 @@ def test_solver_keys_reach_the_mjx_model():
   default, fast = GraspEnv().mjx_model.opt, GraspEnv(solver="cg", solver_iterations=2, ls_iterations=3).mjx_model.opt
   assert (default.solver, default.iterations, default.ls_iterations) == (mujoco.mjtSolver.mjSOL_NEWTON, 5, 8)
   assert (fast.solver, fast.iterations, fast.ls_iterations) == (mujoco.mjtSolver.mjSOL_CG, 2, 3)
+
+
+def test_finger_damping_reaches_both_claw_joints_only():
+  """env.finger_damping sets both slide joints' damping (default: the scene file's 1) and nothing else;
+  benchmarks/pad_contact.py (its test in test_benchmarks.py) measures what it does to the first contact."""
+  fingers = slice(NUM_ARM_JOINTS, NUM_ARM_JOINTS + 2)
+  default, damped = np.asarray(GraspEnv().mjx_model.dof_damping), np.asarray(GraspEnv(finger_damping=20.0).mjx_model.dof_damping)
+  np.testing.assert_array_equal(default[fingers], [1.0, 1.0])
+  np.testing.assert_array_equal(damped[fingers], [20.0, 20.0])
+  np.testing.assert_array_equal(np.delete(damped, [NUM_ARM_JOINTS, NUM_ARM_JOINTS + 1]),
+                                np.delete(default, [NUM_ARM_JOINTS, NUM_ARM_JOINTS + 1]))

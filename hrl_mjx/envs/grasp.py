@@ -45,6 +45,10 @@ class GraspConfig:
   solver: str = "newton"  # newton | cg
   solver_iterations: int = 5  # at most this many solver iterations per physics step
   ls_iterations: int = 8  # at most this many line-search iterations per solver iteration
+  # Damping of the claw's two slide joints, N s/m (arm_claw.xml: 1). The pad-object contact's time
+  # constant is already at MuJoCo's floor of 2 timesteps, so the closing speed sets how far a pad sinks
+  # into the object on first contact: about 1 cm per face at 1, 0.3 cm at 20 (benchmarks/RESULTS.md).
+  finger_damping: float = 1.0
   object_x: tuple[float, float] = (0.25, 0.42)  # object centre region, metres from the arm base
   object_y: tuple[float, float] = (-0.15, 0.15)
   object_yaw_noise: float = 0.0  # radians of random yaw on top of facing the arm base
@@ -121,6 +125,7 @@ class GraspConfig:
         ("solver", isinstance(self.solver, str) and self.solver in SOLVERS, f"one of {', '.join(SOLVERS)}"),
         ("solver_iterations", is_int(self.solver_iterations) and 0 < self.solver_iterations <= 1000, "an integer in [1, 1000]"),
         ("ls_iterations", is_int(self.ls_iterations) and 0 < self.ls_iterations <= 1000, "an integer in [1, 1000]"),
+        ("finger_damping", self.finger_damping >= 0, ">= 0 (N s/m)"),
         ("action_mode", self.action_mode in ACTION_MODES, f"one of {', '.join(ACTION_MODES)}"),
         ("hand_step", self.hand_step > 0, "> 0 (metres per control step)"),
         ("move_cost", self.move_cost >= 0 and (self.move_cost == 0 or self.action_mode == "cartesian"),
@@ -195,6 +200,8 @@ class GraspEnv(Env):
     spec.option.solver = SOLVERS[self.config.solver]
     spec.option.iterations = self.config.solver_iterations
     spec.option.ls_iterations = self.config.ls_iterations
+    for finger in ("finger1", "finger2"):
+      spec.joint(finger).damping[0] = self.config.finger_damping
     self.mj_model = spec.compile()
     self.mjx_model = mjx.put_model(self.mj_model)
     m = self.mj_model
