@@ -31,7 +31,7 @@ from common import report  # noqa: E402
 from hrl_mjx.envs import GraspEnv  # noqa: E402
 from hrl_mjx.envs.grasp import FINGER_OPEN, NUM_ARM_JOINTS, arm_ik  # noqa: E402
 
-BOX_XY = (0.35, 0.0)  # the box's resting centre; the hand starts above nothing else
+BOX_XY = (0.35, 0.0)  # the box's resting centre, metres from the arm base
 SETTLE, CLOSE, LIFT, HOLD = 0.2, 0.5, 1.0, 0.5  # seconds
 RISE = 0.06  # metres the hand target rises
 
@@ -83,7 +83,7 @@ def _run_mjx(model: mjx.Model, qpos: jax.Array, ctrl: jax.Array, sites: jax.Arra
 
 
 def run_mjx(env: GraspEnv, ctrl: np.ndarray):
-  """The same in MJX; one compile serves every damping (the model is an argument)."""
+  """The same in MJX (the model is an argument of the jitted scan, not a constant in it)."""
   sites = jnp.array([env._ft1, env._ft2])
   adr = jnp.array([env._obj_vadr, env._obj_qadr + 2])
   return np.asarray(_run_mjx(env.mjx_model, jnp.asarray(first_qpos(env, ctrl[0])), jnp.asarray(ctrl), sites, adr))

@@ -308,9 +308,8 @@ def test_solver_keys_reach_the_mjx_model():
 def test_finger_damping_reaches_both_claw_joints_only():
   """env.finger_damping sets both slide joints' damping (default: the scene file's 1) and nothing else;
   benchmarks/pad_contact.py (its test in test_benchmarks.py) measures what it does to the first contact."""
-  fingers = slice(NUM_ARM_JOINTS, NUM_ARM_JOINTS + 2)
+  fingers = [NUM_ARM_JOINTS, NUM_ARM_JOINTS + 1]  # the slide joints' dofs follow the arm's
   default, damped = np.asarray(GraspEnv().mjx_model.dof_damping), np.asarray(GraspEnv(finger_damping=20.0).mjx_model.dof_damping)
   np.testing.assert_array_equal(default[fingers], [1.0, 1.0])
   np.testing.assert_array_equal(damped[fingers], [20.0, 20.0])
-  np.testing.assert_array_equal(np.delete(damped, [NUM_ARM_JOINTS, NUM_ARM_JOINTS + 1]),
-                                np.delete(default, [NUM_ARM_JOINTS, NUM_ARM_JOINTS + 1]))
+  np.testing.assert_array_equal(np.delete(damped, fingers), np.delete(default, fingers))

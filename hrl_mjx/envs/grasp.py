@@ -47,7 +47,7 @@ class GraspConfig:
   ls_iterations: int = 8  # at most this many line-search iterations per solver iteration
   # Damping of the claw's two slide joints, N s/m (arm_claw.xml: 1). The pad-object contact's time
   # constant is already at MuJoCo's floor of 2 timesteps, so the closing speed sets how far a pad sinks
-  # into the object on first contact: about 1 cm per face at 1, 0.3 cm at 20 (benchmarks/RESULTS.md).
+  # into the object on first contact: about 1 cm per face at 1, 0.4 cm at 20 (benchmarks/pad_contact.py).
   finger_damping: float = 1.0
   object_x: tuple[float, float] = (0.25, 0.42)  # object centre region, metres from the arm base
   object_y: tuple[float, float] = (-0.15, 0.15)
