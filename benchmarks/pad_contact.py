@@ -26,9 +26,9 @@ import numpy as np
 from mujoco import mjx
 
 sys.path.insert(0, os.path.dirname(__file__))
-from common import report  # noqa: E402
+from common import RESULTS_DIR, report  # noqa: E402
 
-from hrl_mjx.envs import GraspEnv  # noqa: E402
+from hrl_mjx.envs import GraspConfig, GraspEnv  # noqa: E402
 from hrl_mjx.envs.grasp import FINGER_OPEN, NUM_ARM_JOINTS, arm_ik  # noqa: E402
 
 BOX_XY = (0.35, 0.0)  # the box's resting centre, metres from the arm base
@@ -109,8 +109,11 @@ def main(argv=None):
   p.add_argument("--offsets", type=float, nargs="+", default=[0.0, 1.0, 2.0], help="hand offsets, cm")
   p.add_argument("--out", default=None, help="JSON path (default benchmarks/results/pad_contact_<engine>_<platform>.json)")
   args = p.parse_args(argv)
-  if min(args.damping) < 0:
-    p.error(f"--damping must be >= 0 (env.finger_damping), got {min(args.damping)}")
+  for damping in args.damping:  # GraspConfig's own check, before anything is compiled
+    try:
+      GraspConfig(finger_damping=damping)
+    except ValueError as e:
+      p.error(f"--damping: {e}")
   rows = []
   for damping in args.damping:
     env = GraspEnv(finger_damping=damping)
@@ -118,8 +121,7 @@ def main(argv=None):
       rows.append({"engine": args.engine, "finger_damping": damping, "offset_cm": offset,
                    **case(env, offset / 100, args.engine)})
       print(rows[-1], flush=True)
-  out = args.out or os.path.join(os.path.dirname(__file__), "results",
-                                 f"pad_contact_{args.engine}_{jax.devices()[0].platform}.json")
+  out = args.out or os.path.join(RESULTS_DIR, f"pad_contact_{args.engine}_{jax.devices()[0].platform}.json")
   report("pad_contact", rows, out)
   return rows
 
