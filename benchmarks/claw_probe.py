@@ -2,6 +2,7 @@
 claw command overridden to "closed" from the first step the hand is within --radius of the object.
 
     python benchmarks/claw_probe.py RUN_DIR [RUN_DIR ...] --episodes 128
+    python benchmarks/claw_probe.py RUN_DIR --env finger_damping=20   # the same policy, a slower claw
 
 The question behind it (issue 4): the paper's reacher arrives and never grips, and so do our runs whose
 manager sends alpha to 0, though alpha = 0 pays eq. 16's gripper reward only, whose c3 d(FT1, FT2) term
@@ -15,7 +16,9 @@ asks for a closed claw. Three variants of each run, same episodes (same key):
 Columns: reach / grasp / enclosed (grasped with the box between the pads, see evaluate.summarize) /
 lift rates (ever in the episode), held-at-the-end success, the task return,
 the eq. 15 and eq. 16 rewards summed over the episode, the blended reward with the manager's alpha, the
-share of steps inside eq. 16's eps bonus radius, and the final claw width. A variant whose eq. 16
+share of steps inside eq. 16's eps bonus radius, the final claw width and the final hand-box distance (a
+thrown box ends far from the hand). `--env KEY=VALUE` (repeatable) plays the run in a changed scene, of
+the physics settings in ENV_KEYS, which leave the observation and action sizes alone. A variant whose eq. 16
 return is lower than the learned one's says that, from where the policy puts the hand, closing does not
 pay under the paper's gripper reward.
 """
@@ -27,16 +30,19 @@ import sys
 import jax
 import jax.numpy as jnp
 import numpy as np
+import yaml
 from omegaconf import OmegaConf
 
 sys.path.insert(0, os.path.dirname(__file__))
 from common import report  # noqa: E402
 
 from hrl_mjx.envs import GraspEnv  # noqa: E402
+from hrl_mjx.envs.grasp import GraspConfig  # noqa: E402
 from hrl_mjx.evaluate import check_run, load_run, summarize  # noqa: E402
 from hrl_mjx.train import UsageError  # noqa: E402
 
 VARIANTS = ("learned", "close", "close_hold")
+ENV_KEYS = ("finger_damping", "solver", "solver_iterations", "ls_iterations", "sim_dt")
 
 
 def claw_override(hold_arm: bool, radius: float):
@@ -62,10 +68,25 @@ def claw_override(hold_arm: bool, radius: float):
   return ClawOverride
 
 
-def probe(run_dir: str, variant: str, episodes: int, radius: float, seed: int = 12345) -> dict:
+def parse_env(items: list[str]) -> dict:
+  """{key: value} from KEY=VALUE strings (values read as YAML); ValueError naming a bad one."""
+  out = {}
+  for item in items:
+    key, sep, value = item.partition("=")
+    if not sep or key not in ENV_KEYS:
+      raise ValueError(f"--env {item!r} is invalid: must be KEY=VALUE with KEY one of {', '.join(ENV_KEYS)}")
+    out[key] = yaml.safe_load(value)
+  try:
+    GraspConfig(**out)  # GraspConfig's own checks, before anything is compiled
+  except (TypeError, ValueError) as e:
+    raise ValueError(f"--env: {e}") from None
+  return out
+
+
+def probe(run_dir: str, variant: str, episodes: int, radius: float, seed: int = 12345, env: dict | None = None) -> dict:
   """evaluate.summarize's figures of one variant, plus the sub-task returns and the eps-radius share."""
   env_cls = None if variant == "learned" else claw_override(variant == "close_hold", radius)
-  trainer, state, _ = load_run(run_dir, env_cls=env_cls)
+  trainer, state, _ = load_run(run_dir, env_cls=env_cls, env_overrides=env)
   wb, _ = jax.jit(trainer.evaluate, static_argnums=(2, 3, 4))(state, jax.random.PRNGKey(seed), episodes, False, False)
   wb = jax.device_get(wb)
   s = summarize(wb, trainer.env.enclosed_width)
@@ -76,7 +97,8 @@ def probe(run_dir: str, variant: str, episodes: int, radius: float, seed: int = 
           "reacher_return": float(sub[..., 0].sum(0).mean()), "gripper_return": float(sub[..., 1].sum(0).mean()),
           "blended_return": float((alpha * sub[..., 0] + (1 - alpha) * sub[..., 1]).sum(0).mean()),
           "within_eps": float(np.mean(np.asarray(wb.info["hand_object_dist"]) < eps)),
-          "final_claw_cm": 100 * s["final_finger_dist"], "alpha_mean": float(alpha.mean())}
+          "final_claw_cm": 100 * s["final_finger_dist"], "final_hand_box_cm": 100 * s["final_hand_object_dist"],
+          "alpha_mean": float(alpha.mean())}
 
 
 def main(argv=None) -> int:
@@ -85,6 +107,8 @@ def main(argv=None) -> int:
   p.add_argument("--episodes", type=int, default=128)
   p.add_argument("--radius", type=float, default=None, help="metres; default: the run's env.reach_eps")
   p.add_argument("--variants", default=",".join(VARIANTS), help=f"comma-separated, of {', '.join(VARIANTS)}")
+  p.add_argument("--env", action="append", default=[], metavar="KEY=VALUE",
+                 help=f"play in a changed scene (repeatable), KEY one of {', '.join(ENV_KEYS)}")
   p.add_argument("--out", default=None, help="JSON path (default benchmarks/results/claw_probe_<platform>.json)")
   a = p.parse_args(argv)
   variants = a.variants.split(",")
@@ -95,6 +119,10 @@ def main(argv=None) -> int:
     p.error(f"--episodes={a.episodes} is invalid: must be > 0")
   if a.radius is not None and a.radius <= 0:
     p.error(f"--radius={a.radius} is invalid: must be > 0")
+  try:
+    env = parse_env(a.env)
+  except ValueError as e:
+    p.error(str(e))
   for run in a.runs:
     try:
       check_run(run)
@@ -105,10 +133,10 @@ def main(argv=None) -> int:
     radius = a.radius
     if radius is None:
       radius = float(OmegaConf.load(os.path.join(run, "config.yaml")).env.reach_eps)
-    rows += [probe(run, v, a.episodes, radius) | {"radius": radius} for v in variants]
+    rows += [probe(run, v, a.episodes, radius, env=env) | {"radius": radius, "env": env} for v in variants]
   table = [{"run": os.path.basename(os.path.normpath(r["run"])) if len(a.runs) == 1 else r["run"],
-            **{k: round(v, 3) if isinstance(v, float) else v for k, v in r.items() if k != "run"}} for r in rows]
-  report("claw_probe", rows, a.out, table=table, episodes=a.episodes)
+            **{k: round(v, 3) if isinstance(v, float) else v for k, v in r.items() if k not in ("run", "env")}} for r in rows]
+  report("claw_probe", rows, a.out, table=table, episodes=a.episodes, env=env)
   return 0
 
 

@@ -29,7 +29,8 @@ def check_run(run_dir: str, checkpoint: str = "latest") -> None:
     raise UsageError(f"run_dir={run_dir!r} is invalid: must be a run folder with config.yaml and checkpoints/{checkpoint}")
 
 
-def load_run(run_dir: str, checkpoint: str = "latest", near_start: float | None = 0.0, env_cls=None):
+def load_run(run_dir: str, checkpoint: str = "latest", near_start: float | None = 0.0, env_cls=None,
+             env_overrides: dict | None = None):
   """(trainer, state, step): the run's trainer, rebuilt from its config.yaml, and its checkpoint.
 
   env_cls: the env class to build the trainer on (default GraspEnv); a GraspEnv subclass that changes
@@ -38,6 +39,9 @@ def load_run(run_dir: str, checkpoint: str = "latest", near_start: float | None 
   near_start: the env's share of episodes starting near the object, in the trainer's episodes
   (evaluate, render); 0 (default): the paper's home starts, whatever the run trained on; None: as trained.
   A number also turns off the held starts (env.held_start) the run may have trained with.
+
+  env_overrides: GraspConfig fields to change from the run's (e.g. {"finger_damping": 20.0}), checked
+  by GraspConfig itself; a field that changes the observation or action sizes cannot restore the run.
   """
   check_run(run_dir, checkpoint)
   train_cfg, env_cfg = build_configs(OmegaConf.load(os.path.join(run_dir, "config.yaml")))
@@ -45,6 +49,11 @@ def load_run(run_dir: str, checkpoint: str = "latest", near_start: float | None 
     if not is_number(near_start) or not 0.0 <= near_start <= 1.0:
       raise UsageError(f"near_start={near_start!r} is invalid: must be in [0, 1] or null (as in training)")
     env_cfg = dataclasses.replace(env_cfg, near_start=float(near_start), held_start=0.0)
+  if env_overrides:
+    try:
+      env_cfg = dataclasses.replace(env_cfg, **env_overrides)
+    except (TypeError, ValueError) as e:
+      raise UsageError(f"env: {e}") from None
 
   import jax
 

@@ -4,6 +4,8 @@ import json
 import os
 import sys
 
+import jax
+import numpy as np
 import pytest
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "benchmarks"))
@@ -25,7 +27,10 @@ def test_probe_closes_the_claw_and_holds_the_arm(trained, tmp_path):
 
 @pytest.mark.parametrize("argv, message", [(["--variants", "close,open"], "--variants='open' is invalid"),
                                            (["--episodes", "0"], "--episodes=0 is invalid"),
-                                           (["--radius", "-1"], "--radius=-1.0 is invalid")])
+                                           (["--radius", "-1"], "--radius=-1.0 is invalid"),
+                                           (["--env", "finger_damping=-1"], "--env: env.finger_damping=-1 is invalid"),
+                                           (["--env", "action_mode=cartesian"], "--env 'action_mode=cartesian' is invalid"),
+                                           (["--env", "finger_damping"], "--env 'finger_damping' is invalid")])
 def test_probe_refuses_bad_arguments_before_loading(trained, tmp_path, capsys, argv, message):
   with pytest.raises(SystemExit) as e:
     claw_probe.main([trained, "--out", str(tmp_path / "x.json"), *argv])
@@ -37,3 +42,15 @@ def test_probe_refuses_a_folder_without_a_run(tmp_path, capsys):
   with pytest.raises(SystemExit) as e:
     claw_probe.main([str(tmp_path), "--out", str(tmp_path / "x.json")])
   assert e.value.code == 2 and "run_dir=" in capsys.readouterr().err
+
+
+def test_probe_env_override_changes_the_scene_and_keeps_the_policy(trained):
+  """--env's overrides reach the loaded env's model (the claw's slide joints, damping 1 -> 20); the run's
+  own config and its restored parameters are those it trained with."""
+  from hrl_mjx.evaluate import load_run
+
+  (plain, p_state, _), (damped, d_state, _) = load_run(trained), load_run(trained, env_overrides=claw_probe.parse_env(["finger_damping=20"]))
+  assert (plain.env.config.finger_damping, damped.env.config.finger_damping) == (1.0, 20.0)
+  assert np.asarray(damped.env.mjx_model.dof_damping).max() == 20.0 > np.asarray(plain.env.mjx_model.dof_damping).max()
+  for a, b in zip(*(jax.tree.leaves(s.worker_params) for s in (p_state, d_state))):
+    np.testing.assert_array_equal(a, b)
