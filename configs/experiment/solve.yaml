@@ -19,8 +19,8 @@
 #   budget you will train for: a run stopped early keeps a rate that has not fallen yet.
 mode: hierarchical
 tau: 10
-envs: 1024                 # on an H100, 4,096 envs x 16 minibatches (the same updates per env step, on 4x longer rollouts) gripped but never lifted in 50M steps; 1,024 x 4 lifted from 2.9M
-total_steps: 12000000      # about 2.6 minutes on an H100 with compile, estimated from 102,000 steps/s and a 40 s compile (not yet run to its end there)
+envs: 256                  # 256 x 8 minibatches (session 20): on an H100 100 / 95.4 / 0 % (seeds 0-2) in 143 s for all three with compile; 1,024 x 4 for 12M steps gave 99.1 / 52.9 / 0 % (sessions 9, 11); 4,096 x 16 never lifted in 50M
+total_steps: 3500000       # on the CPU (2 cores) about 22 minutes: 86.0 / 98.1 / 98.7 % (session 15)
 lr: 1.0e-3
 manager_lr: 1.0e-3
 manager_reward: task
@@ -39,7 +39,7 @@ algo:
   windows_per_iter: 2
   gamma: 0.97
   epochs: 4
-  num_minibatches: 4        # 5,120 samples each
+  num_minibatches: 8        # 640 samples each (256 envs x 10 steps x 2 windows / 8)
   max_grad_norm: 1.0
   obs_clip: 10.0
   obs_std_min: 0.01
