@@ -133,9 +133,9 @@ def main(argv=None) -> int:
     radius = a.radius
     if radius is None:
       radius = float(OmegaConf.load(os.path.join(run, "config.yaml")).env.reach_eps)
-    rows += [probe(run, v, a.episodes, radius, env=env) | {"radius": radius, "env": env} for v in variants]
+    rows += [probe(run, v, a.episodes, radius, env=env) | {"radius": radius} for v in variants]
   table = [{"run": os.path.basename(os.path.normpath(r["run"])) if len(a.runs) == 1 else r["run"],
-            **{k: round(v, 3) if isinstance(v, float) else v for k, v in r.items() if k not in ("run", "env")}} for r in rows]
+            **{k: round(v, 3) if isinstance(v, float) else v for k, v in r.items() if k != "run"}} for r in rows]
   report("claw_probe", rows, a.out, table=table, episodes=a.episodes, env=env)
   return 0
 
