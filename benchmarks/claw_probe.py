@@ -38,7 +38,7 @@ from common import report  # noqa: E402
 
 from hrl_mjx.envs import GraspEnv  # noqa: E402
 from hrl_mjx.envs.grasp import GraspConfig  # noqa: E402
-from hrl_mjx.evaluate import check_run, load_run, summarize  # noqa: E402
+from hrl_mjx.evaluate import load_run, run_configs, summarize  # noqa: E402
 from hrl_mjx.train import UsageError  # noqa: E402
 
 VARIANTS = ("learned", "close", "close_hold")
@@ -123,9 +123,9 @@ def main(argv=None) -> int:
     env = parse_env(a.env)
   except ValueError as e:
     p.error(str(e))
-  for run in a.runs:
+  for run in a.runs:  # every run, with the --env values on its own config, before the first one compiles
     try:
-      check_run(run)
+      run_configs(run, env_overrides=env)
     except UsageError as e:
       p.error(str(e))
   rows = []

@@ -29,6 +29,26 @@ def check_run(run_dir: str, checkpoint: str = "latest") -> None:
     raise UsageError(f"run_dir={run_dir!r} is invalid: must be a run folder with config.yaml and checkpoints/{checkpoint}")
 
 
+def run_configs(run_dir: str, checkpoint: str = "latest", near_start: float | None = 0.0,
+                env_overrides: dict | None = None):
+  """(train_cfg, env_cfg) that load_run builds its trainer from (see there); UsageError naming a bad value.
+
+  Nothing is compiled or loaded, so a caller can check every run before the first one is played.
+  """
+  check_run(run_dir, checkpoint)
+  train_cfg, env_cfg = build_configs(OmegaConf.load(os.path.join(run_dir, "config.yaml")))
+  if near_start is not None:
+    if not is_number(near_start) or not 0.0 <= near_start <= 1.0:
+      raise UsageError(f"near_start={near_start!r} is invalid: must be in [0, 1] or null (as in training)")
+    env_cfg = dataclasses.replace(env_cfg, near_start=float(near_start), held_start=0.0)
+  if env_overrides:
+    try:
+      env_cfg = dataclasses.replace(env_cfg, **env_overrides)
+    except (TypeError, ValueError) as e:
+      raise UsageError(f"env: {e}") from None
+  return train_cfg, env_cfg
+
+
 def load_run(run_dir: str, checkpoint: str = "latest", near_start: float | None = 0.0, env_cls=None,
              env_overrides: dict | None = None):
   """(trainer, state, step): the run's trainer, rebuilt from its config.yaml, and its checkpoint.
@@ -43,17 +63,7 @@ def load_run(run_dir: str, checkpoint: str = "latest", near_start: float | None 
   env_overrides: GraspConfig fields to change from the run's (e.g. {"finger_damping": 20.0}), checked
   by GraspConfig itself; a field that changes the observation or action sizes cannot restore the run.
   """
-  check_run(run_dir, checkpoint)
-  train_cfg, env_cfg = build_configs(OmegaConf.load(os.path.join(run_dir, "config.yaml")))
-  if near_start is not None:
-    if not is_number(near_start) or not 0.0 <= near_start <= 1.0:
-      raise UsageError(f"near_start={near_start!r} is invalid: must be in [0, 1] or null (as in training)")
-    env_cfg = dataclasses.replace(env_cfg, near_start=float(near_start), held_start=0.0)
-  if env_overrides:
-    try:
-      env_cfg = dataclasses.replace(env_cfg, **env_overrides)
-    except (TypeError, ValueError) as e:
-      raise UsageError(f"env: {e}") from None
+  train_cfg, env_cfg = run_configs(run_dir, checkpoint, near_start, env_overrides)
 
   import jax
 

@@ -54,3 +54,21 @@ def test_probe_env_override_changes_the_scene_and_keeps_the_policy(trained):
   assert np.asarray(damped.env.mjx_model.dof_damping).max() == 20.0 > np.asarray(plain.env.mjx_model.dof_damping).max()
   for a, b in zip(*(jax.tree.leaves(s.worker_params) for s in (p_state, d_state))):
     np.testing.assert_array_equal(a, b)
+
+
+def test_probe_checks_env_overrides_against_each_runs_own_config(trained, tmp_path, capsys):
+  """sim_dt=0.02 fits the default ctrl_dt (0.02 s) but not a run trained at ctrl_dt=0.01: that run is refused
+  with one line before the first run (a default one, listed first) is played, and no JSON is written."""
+  from omegaconf import OmegaConf
+
+  fast = tmp_path / "fast"
+  os.makedirs(fast / "checkpoints" / "latest")
+  cfg = OmegaConf.load(os.path.join(trained, "config.yaml"))
+  cfg.env.ctrl_dt = 0.01
+  OmegaConf.save(cfg, fast / "config.yaml")
+  assert claw_probe.parse_env(["sim_dt=0.02"]) == {"sim_dt": 0.02}  # fine against the defaults
+  with pytest.raises(SystemExit) as e:
+    claw_probe.main([trained, str(fast), "--env", "sim_dt=0.02", "--out", str(tmp_path / "x.json")])
+  err = capsys.readouterr().err
+  assert e.value.code == 2 and "env.sim_dt=0.02" in err and "ctrl_dt=0.01" in err and "Traceback" not in err
+  assert not (tmp_path / "x.json").exists()
