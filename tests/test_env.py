@@ -285,7 +285,8 @@ def test_held_start_puts_the_object_between_the_closed_pads():
                                         ("near_start", 1.5), ("near_noise", -0.01), ("held_start", 1.5),
                                         ("held_height", 0.005), ("solver", "pgs"), ("solver", ["newton"]), ("solver_iterations", 0),
                                         ("solver_iterations", 10**10),
-                                        ("ls_iterations", 2.5), ("finger_damping", -1.0)])
+                                        ("ls_iterations", 2.5), ("finger_damping", -1.0),
+                                        ("physics_precision", "tf32")])
 def test_config_refuses_bad_values(key, value):
   with pytest.raises(ValueError, match=f"env.{key}"):
     dataclasses.replace(GraspConfig(), **{key: value})
@@ -313,3 +314,18 @@ def test_finger_damping_reaches_both_claw_joints_only():
   np.testing.assert_array_equal(default[fingers], [1.0, 1.0])
   np.testing.assert_array_equal(damped[fingers], [20.0, 20.0])
   np.testing.assert_array_equal(np.delete(damped, fingers), np.delete(default, fingers))
+
+
+def test_physics_precision_reaches_every_physics_dot_and_only_those(env):
+  """env.physics_precision=highest traces MJX's matmuls in reset and step at full float32 (what TF32 on a
+  GPU would round) and leaves the rest (here: none) at JAX's default; default adds no precision of its own."""
+  key, action = jax.random.PRNGKey(0), jnp.zeros(env.action_size)
+
+  def dots(e):
+    state = e.reset(key)
+    jaxprs = [jax.make_jaxpr(e.reset)(key), jax.make_jaxpr(e.step)(state, action)]
+    return [str(j).count("Precision.HIGHEST") for j in jaxprs], [str(j).count("dot_general[") for j in jaxprs]
+
+  (plain_hi, plain_n), (full_hi, full_n) = dots(env), dots(GraspEnv(physics_precision="highest"))
+  assert plain_hi == [0, 0] and min(plain_n) > 0
+  assert full_n == plain_n and full_hi[0] > 0 and full_hi[1] > 0

@@ -5,6 +5,7 @@ sim_dt: 0.005             # MuJoCo timestep (ctrl_dt / sim_dt substeps per contr
 solver: newton            # constraint solver: newton | cg (replaces arm_claw.xml's <option>; speed levers: benchmarks/levers.py)
 solver_iterations: 5      # at most this many solver iterations per physics step
 ls_iterations: 8          # at most this many line-search iterations per solver iteration
+physics_precision: default # matmul precision of the physics: default (JAX's: TF32 on NVIDIA cards since Ampere) | high | highest (full float32, as on a CPU); the networks keep JAX's default
 finger_damping: 1.0       # damping of the claw's slide joints, N s/m (arm_claw.xml: 1); higher closes slower and sinks the pads less into the object
 object_x: [0.25, 0.42]    # object centre region (metres from the arm base)
 object_y: [-0.15, 0.15]

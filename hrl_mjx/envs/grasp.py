@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import os
 from typing import Any
@@ -28,6 +29,7 @@ FINGER_OPEN = 0.04
 ACTION_MODES = ("joint", "cartesian")
 REACH_SHAPES = ("linear", "tanh")
 SOLVERS = {"newton": mujoco.mjtSolver.mjSOL_NEWTON, "cg": mujoco.mjtSolver.mjSOL_CG}
+PRECISIONS = ("default", "high", "highest")  # jax's matmul precisions for the physics (GraspConfig.physics_precision)
 # Box the cartesian hand target is kept in (metres, arm base frame): above the table, within reach.
 WORKSPACE_LO = (0.08, -0.35, 0.005)
 WORKSPACE_HI = (0.50, 0.35, 0.30)
@@ -49,6 +51,11 @@ class GraspConfig:
   # constant is already at MuJoCo's floor of 2 timesteps, so the closing speed sets how far a pad sinks
   # into the object on first contact: about 1 cm per face at 1, 0.4 cm at 20 (benchmarks/pad_contact.py).
   finger_damping: float = 1.0
+  # The matmul precision of the physics (MJX's dots: mass matrix, constraint Jacobians, the solver).
+  # default: JAX's, which on an NVIDIA card since Ampere is TF32 (a 10-bit mantissa) for float32 | high |
+  # highest: full float32, as on a CPU, which computes float32 dots in full whatever this says. The
+  # networks keep JAX's default.
+  physics_precision: str = "default"
   object_x: tuple[float, float] = (0.25, 0.42)  # object centre region, metres from the arm base
   object_y: tuple[float, float] = (-0.15, 0.15)
   object_yaw_noise: float = 0.0  # radians of random yaw on top of facing the arm base
@@ -126,6 +133,7 @@ class GraspConfig:
         ("solver_iterations", is_int(self.solver_iterations) and 0 < self.solver_iterations <= 1000, "an integer in [1, 1000]"),
         ("ls_iterations", is_int(self.ls_iterations) and 0 < self.ls_iterations <= 1000, "an integer in [1, 1000]"),
         ("finger_damping", self.finger_damping >= 0, ">= 0 (N s/m)"),
+        ("physics_precision", self.physics_precision in PRECISIONS, f"one of {', '.join(PRECISIONS)}"),
         ("action_mode", self.action_mode in ACTION_MODES, f"one of {', '.join(ACTION_MODES)}"),
         ("hand_step", self.hand_step > 0, "> 0 (metres per control step)"),
         ("move_cost", self.move_cost >= 0 and (self.move_cost == 0 or self.action_mode == "cartesian"),
@@ -274,7 +282,8 @@ class GraspEnv(Env):
       arm = self._home[:NUM_ARM_JOINTS] + jax.random.uniform(
           k_arm, (NUM_ARM_JOINTS,), minval=-cfg.home_noise, maxval=cfg.home_noise)
       robot_q = jnp.concatenate([arm, fingers])
-      home = mjx.kinematics(self.mjx_model, data.replace(qpos=data.qpos.at[: self._nq_robot].set(robot_q)))
+      with self._precision():
+        home = mjx.kinematics(self.mjx_model, data.replace(qpos=data.qpos.at[: self._nq_robot].set(robot_q)))
       obj_xy = self._sample_object_xy(k_obj, home.site_xpos[self._hand])
     if cfg.near_start > 0.0 or cfg.held_start > 0.0:  # an object anywhere in its region
       region_xy = jax.random.uniform(k_obj, (2,), minval=jnp.array([cfg.object_x[0], cfg.object_y[0]]),
@@ -322,7 +331,8 @@ class GraspEnv(Env):
     claw = lo[NUM_ARM_JOINTS:] + (action[-1] + 1.0) * 0.5 * (hi - lo)[NUM_ARM_JOINTS:]  # one command, both fingers
     ctrl = jnp.clip(jnp.concatenate([arm, claw]), lo, hi)
     data0 = state.pipeline_state.replace(ctrl=ctrl)
-    data = jax.lax.fori_loop(0, self.config.n_substeps, lambda _, d: mjx.step(self.mjx_model, d), data0)
+    with self._precision():
+      data = jax.lax.fori_loop(0, self.config.n_substeps, lambda _, d: mjx.step(self.mjx_model, d), data0)
     # Physics that blows up ends this episode only: keep the last finite state, flag it.
     finite = jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel))
     data = jax.tree.map(lambda new, old: jnp.where(finite, new, old), data, data0)
@@ -347,7 +357,13 @@ class GraspEnv(Env):
     trajectory is the same bit for bit, and the training iteration, whose reset held two full
     mjx.forward calls, compiles about 15 % faster (benchmarks/PERF_NOTES.md).
     """
-    return mjx.collision(self.mjx_model, mjx.kinematics(self.mjx_model, data))
+    with self._precision():
+      return mjx.collision(self.mjx_model, mjx.kinematics(self.mjx_model, data))
+
+  def _precision(self):
+    """The context the physics is traced in: config.physics_precision for its matmuls."""
+    p = self.config.physics_precision
+    return contextlib.nullcontext() if p == "default" else jax.default_matmul_precision(p)
 
   def _sample_object_xy(self, rng: jax.Array, hand: jax.Array, tries: int = 16) -> jax.Array:
     """First of `tries` uniform draws in the region that is min_start_dist from the hand.
