@@ -32,6 +32,7 @@ VARIANTS = {
     "cg": {"solver": "cg"},
     "dt10ms": {"sim_dt": 0.01},  # 2 physics steps per 20 ms control step instead of 4
     "dt10ms_iters3_ls4": {"sim_dt": 0.01, "solver_iterations": 3, "ls_iterations": 4},
+    "f32": {"physics_precision": "highest"},  # full float32 dots (a GPU's default is TF32; a CPU's is this)
 }
 
 
