@@ -316,16 +316,16 @@ def test_finger_damping_reaches_both_claw_joints_only():
   np.testing.assert_array_equal(np.delete(damped, fingers), np.delete(default, fingers))
 
 
-def test_physics_precision_reaches_every_physics_dot_and_only_those(env):
-  """env.physics_precision=highest traces MJX's matmuls in reset and step at full float32 (what TF32 on a
-  GPU would round) and leaves the rest (here: none) at JAX's default; default adds no precision of its own."""
+def test_physics_precision_reaches_every_dot_of_reset_and_step(env):
+  """env.physics_precision=highest traces every matmul of reset and step (all of them MJX's physics) at full
+  float32, what TF32 on a GPU would round; default leaves them at JAX's default (no precision of their own)."""
   key, action = jax.random.PRNGKey(0), jnp.zeros(env.action_size)
 
   def dots(e):
-    state = e.reset(key)
-    jaxprs = [jax.make_jaxpr(e.reset)(key), jax.make_jaxpr(e.step)(state, action)]
-    return [str(j).count("Precision.HIGHEST") for j in jaxprs], [str(j).count("dot_general[") for j in jaxprs]
+    state = jax.eval_shape(e.reset, key)
+    jaxprs = [str(jax.make_jaxpr(e.reset)(key)), str(jax.make_jaxpr(e.step)(state, action))]
+    return [j.count("Precision.HIGHEST, Precision.HIGHEST") for j in jaxprs], [j.count("dot_general[") for j in jaxprs]
 
   (plain_hi, plain_n), (full_hi, full_n) = dots(env), dots(GraspEnv(physics_precision="highest"))
-  assert plain_hi == [0, 0] and min(plain_n) > 0
-  assert full_n == plain_n and full_hi[0] > 0 and full_hi[1] > 0
+  assert plain_hi == [0, 0] and min(plain_n) > 50
+  assert full_n == plain_n and full_hi == full_n
