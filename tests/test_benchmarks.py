@@ -181,3 +181,30 @@ def test_pad_contact_a_damped_claw_sinks_less_into_the_box_and_still_lifts_it(tm
   assert fast["sink_mm"] > 8 and 1 < slow["sink_mm"] < 6, (fast, slow)
   assert fast["lift_cm"] > 4 and slow["lift_cm"] > 4
   assert json.loads(out.read_text())["rows"] == [fast, slow]
+
+
+def test_tf32_emulation_rounds_every_dot_input_to_ten_mantissa_bits_and_only_inside_its_scope():
+  """benchmarks/tf32_probe.py: round to nearest even at 10 mantissa bits, in jnp.dot, @ and einsum alike."""
+  import jax
+  import jax.numpy as jnp
+  import numpy as np
+
+  from benchmarks.tf32_probe import emulate_tf32, to_tf32
+
+  ulp = 2.0**-10  # TF32's spacing at 1
+  x = jnp.array([1 + ulp / 4, 1 + ulp / 2, 1 + 1.5 * ulp, -(1 + 0.75 * ulp), 1e-30, 3.0], jnp.float32)
+  np.testing.assert_array_equal(to_tf32(x), [1, 1, 1 + 2 * ulp, -(1 + ulp), np.float32(to_tf32(x)[4]), 3.0])
+  assert abs(float(to_tf32(x)[4]) - 1e-30) / 1e-30 < ulp  # tiny values keep their exponent
+  assert to_tf32(jnp.arange(3)).dtype == jnp.int32  # non-float inputs pass through
+
+  a = jnp.full((3, 3), 1 + 2.0**-12, jnp.float32)
+  f = lambda a: (jnp.dot(a, a), a @ a, jnp.einsum("ij,jk->ik", a, a))
+  exact = 3 * (1 + 2.0**-12) ** 2
+  before = jax.jit(f)(a)  # jnp's own jitted functions now hold float32 traces of these shapes
+  with emulate_tf32():
+    inside = jax.jit(lambda a: f(a))(a)
+  outside = jax.jit(lambda a: f(a))(a)
+  for r in before + outside:
+    assert abs(float(r[0, 0]) - exact) < 1e-6
+  for r in inside:
+    assert float(r[0, 0]) == 3.0

@@ -1,0 +1,168 @@
+"""The GPU's TF32 physics, emulated on a CPU: how far it moves the grasp scene and a trained policy.
+
+    python benchmarks/tf32_probe.py                                   # the physics alone
+    python benchmarks/tf32_probe.py --runs RUN_DIR [RUN_DIR ...]      # and each run's policy
+
+On an H100 or H200, JAX computes a float32 dot at its default precision in TF32: each input is rounded
+to a 10-bit mantissa (float32 keeps 23). A CPU computes it in full float32. MJX sets no precision of its
+own, so the scene's physics runs at TF32 on the GPU unless `env.physics_precision=highest`. This script
+rounds both inputs of every float32 dot in the physics (reset and step, the scope of
+`env.physics_precision`) to TF32, round to nearest even, and compares against the CPU's float32:
+
+- divergence: the same starts and the same random actions, max |qpos difference| over --envs envs
+  (metres or radians) after 1, 10, 50 and 200 control steps;
+- scripted grasp: the share of --envs envs where `hrl_mjx.envs.scripted` ends with the box lifted and
+  held after 200 control steps, under each;
+- with --runs: each run's deterministic policy (its networks in float32), --episodes episodes from the
+  paper's home starts, under each physics; nothing is written into the run folders.
+
+The emulation is an upper bound on the GPU's rounding: XLA on a GPU computes a matrix-vector product
+(and other dots it rewrites as a multiply and a reduction) in full float32, whatever the precision.
+"""
+
+import argparse
+import contextlib
+import os
+import sys
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(__file__))
+from common import report  # noqa: E402
+
+from hrl_mjx.envs import GraspEnv  # noqa: E402
+from hrl_mjx.envs.scripted import scripted_action  # noqa: E402
+
+CHECKPOINTS = (1, 10, 50, 200)  # control steps at which the divergence is read
+
+
+def to_tf32(x: jax.Array) -> jax.Array:
+  """x rounded to TF32 (8-bit exponent, 10-bit mantissa, round to nearest even), kept as float32."""
+  if x.dtype != jnp.float32:
+    return x
+  bits = jax.lax.bitcast_convert_type(x, jnp.uint32)
+  bits = (bits + jnp.uint32(0xFFF) + ((bits >> 13) & 1)) & jnp.uint32(0xFFFFE000)
+  return jax.lax.bitcast_convert_type(bits, jnp.float32)
+
+
+@contextlib.contextmanager
+def emulate_tf32():
+  """While tracing inside it, every dot_general rounds its float32 inputs to TF32.
+
+  jnp.dot, jnp.matmul and the like are jitted functions whose traces JAX caches by input shape, so the
+  caches are cleared on the way in (a float32 trace would be reused without the rounding) and out."""
+  from jax._src.lax import lax as lax_internal
+
+  prim = lax_internal.dot_general_p
+  bind = prim.bind
+  prim.bind = lambda lhs, rhs, **params: bind(to_tf32(lhs), to_tf32(rhs), **params)
+  jax.clear_caches()
+  try:
+    yield
+  finally:
+    prim.bind = bind
+    jax.clear_caches()
+
+
+class TF32GraspEnv(GraspEnv):
+  """GraspEnv whose physics (reset's kinematics, step's substeps) is traced under emulate_tf32."""
+
+  def _precision(self):
+    return emulate_tf32()
+
+
+def rollout_qpos(env: GraspEnv, num_envs: int, steps: int, policy: str) -> tuple[np.ndarray, float]:
+  """qpos [len(CHECKPOINTS), envs, nq] at CHECKPOINTS, and the final success share, for one policy:
+  random (uniform actions from a fixed key) or scripted."""
+  scripted = jax.vmap(lambda s: scripted_action(env, s))
+
+  @jax.jit
+  def run(key):
+    state = jax.vmap(env.reset)(jax.random.split(key, num_envs))
+    keys = jax.random.split(jax.random.PRNGKey(1), steps)
+
+    def body(s, k):
+      a = (jax.random.uniform(k, (num_envs, env.action_size), minval=-1.0, maxval=1.0) if policy == "random"
+           else scripted(s))
+      s = jax.vmap(env.step)(s, a)
+      return s, s.pipeline_state.qpos
+
+    state, qpos = jax.lax.scan(body, state, keys)
+    return qpos[jnp.array(CHECKPOINTS) - 1], state.metrics["success"].mean()
+
+  qpos, success = run(jax.random.PRNGKey(7))
+  return np.asarray(qpos), float(success)
+
+
+def physics_rows(env_cfg, num_envs: int) -> list[dict]:
+  """One row per policy (random, scripted): divergence at CHECKPOINTS and success under each physics."""
+  envs = {"f32": GraspEnv(env_cfg), "tf32": TF32GraspEnv(env_cfg)}
+  rows = []
+  for policy in ("random", "scripted"):
+    out = {name: rollout_qpos(env, num_envs, max(CHECKPOINTS), policy) for name, env in envs.items()}
+    diff = np.abs(out["f32"][0] - out["tf32"][0]).max(axis=(1, 2))
+    rows.append({"policy": policy, "envs": num_envs,
+                 **{f"max_dqpos_{t}": float(d) for t, d in zip(CHECKPOINTS, diff)},
+                 "success_f32": out["f32"][1], "success_tf32": out["tf32"][1]})
+  return rows
+
+
+def policy_row(run_dir: str, episodes: int, seed: int) -> dict:
+  """A run's deterministic policy under float32 and TF32-emulated physics (home starts, as evaluate)."""
+  from hrl_mjx.evaluate import load_run, summarize
+
+  row = {"run_dir": os.path.abspath(run_dir), "episodes": episodes}
+  for name, env_cls in (("f32", GraspEnv), ("tf32", TF32GraspEnv)):
+    trainer, state, step = load_run(run_dir, env_cls=env_cls)
+    wb, _ = jax.jit(trainer.evaluate, static_argnums=(2, 3, 4))(state, jax.random.PRNGKey(seed), episodes, False, False)
+    s = summarize(jax.device_get(wb), trainer.env.enclosed_width)
+    row["step"] = int(step)
+    row |= {f"{k}_{name}": s[k] for k in ("episode_return", "reached_rate", "grasped_rate", "lifted_rate",
+                                          "success_rate")}
+  return row
+
+
+def main(argv=None):
+  p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+  p.add_argument("--envs", type=int, default=32, help="envs of the divergence and scripted-grasp rollouts")
+  p.add_argument("--runs", nargs="*", default=[], metavar="RUN_DIR", help="trained runs to play under each physics")
+  p.add_argument("--episodes", type=int, default=256, help="evaluation episodes per run and physics")
+  p.add_argument("--seed", type=int, default=12345, help="evaluation seed (as hrl_mjx.evaluate's)")
+  p.add_argument("--out", default=None, help="JSON path (default benchmarks/results/tf32_probe_<platform>.json)")
+  args = p.parse_args(argv)
+  for key in ("envs", "episodes"):
+    if getattr(args, key) < 1:
+      sys.exit(f"error: --{key} {getattr(args, key)}: allowed are integers >= 1")
+  if jax.default_backend() != "cpu":
+    sys.exit("error: this script emulates TF32 against a CPU's float32: run it with JAX_PLATFORMS=cpu")
+  from hrl_mjx.evaluate import check_run
+  from hrl_mjx.train import UsageError
+
+  try:
+    for run_dir in args.runs:  # before any compilation
+      check_run(run_dir)
+  except UsageError as e:
+    sys.exit(f"error: {e}")
+
+  from hrl_mjx.envs import GraspConfig
+
+  rows = physics_rows(GraspConfig(), args.envs)
+  rows += [policy_row(r, args.episodes, args.seed) for r in args.runs]
+  table = []
+  for r in rows:
+    if "policy" in r:
+      table.append({"what": f"{r['policy']} actions, {r['envs']} envs",
+                    **{f"max dqpos @{t}": f"{r[f'max_dqpos_{t}']:.2e}" for t in CHECKPOINTS},
+                    "success f32 / tf32": f"{r['success_f32']:.0%} / {r['success_tf32']:.0%}"})
+    else:
+      table.append({"what": f"{os.path.basename(os.path.dirname(r['run_dir']))}/{os.path.basename(r['run_dir'])}"
+                            f" @{r['step']:,}, {r['episodes']} episodes",
+                    **{f"{k} f32 / tf32": f"{r[f'{k}_rate_f32']:.1%} / {r[f'{k}_rate_tf32']:.1%}"
+                       for k in ("reached", "grasped", "lifted", "success")}})
+  return report("tf32_probe", rows, args.out, table=table)
+
+
+if __name__ == "__main__":
+  main()
