@@ -192,9 +192,10 @@ def test_tf32_emulation_rounds_every_dot_input_to_ten_mantissa_bits_and_only_ins
   from benchmarks.tf32_probe import emulate_tf32, to_tf32
 
   ulp = 2.0**-10  # TF32's spacing at 1
-  x = jnp.array([1 + ulp / 4, 1 + ulp / 2, 1 + 1.5 * ulp, -(1 + 0.75 * ulp), 1e-30, 3.0], jnp.float32)
-  np.testing.assert_array_equal(to_tf32(x), [1, 1, 1 + 2 * ulp, -(1 + ulp), np.float32(to_tf32(x)[4]), 3.0])
-  assert abs(float(to_tf32(x)[4]) - 1e-30) / 1e-30 < ulp  # tiny values keep their exponent
+  x = jnp.array([1 + ulp / 4, 1 + ulp / 2, 1 + 1.5 * ulp, -(1 + 0.75 * ulp), 3.0], jnp.float32)
+  np.testing.assert_array_equal(to_tf32(x), [1, 1, 1 + 2 * ulp, -(1 + ulp), 3.0])
+  tiny = float(to_tf32(jnp.float32(1e-30)))
+  assert tiny != 1e-30 and abs(tiny - 1e-30) / 1e-30 < ulp  # rounded, and keeps its exponent
   assert to_tf32(jnp.arange(3)).dtype == jnp.int32  # non-float inputs pass through
 
   a = jnp.full((3, 3), 1 + 2.0**-12, jnp.float32)
