@@ -29,6 +29,10 @@ COLORS = colormaps["tab20"].colors[::2] + colormaps["tab20"].colors[1::2]
 Runs = Union[str, "os.PathLike[str]", list, dict]
 BANDS = ("minmax", "std")
 LABEL_SKIP = {"run_dir", "resume", "overwrite", "seed", "log_every", "checkpoint_every"}  # never tell settings apart
+# Keys a run of one mode does not read: left out of that run's label (a flat run's manager_reward says nothing).
+UNUSED_KEYS = {"flat": {"manager_reward", "manager_action", "manager_lr", "alpha_bias", "bias_after", "worker_sees_alpha",
+                        "reacher_run", "gripper_run"},
+               "hierarchical": {"flat_reward", "flat_alpha", "flat_alpha_schedule"}}
 
 
 def read_metrics(run_dir) -> dict[str, np.ndarray]:
@@ -87,7 +91,8 @@ def expand_runs(paths) -> list[str]:
 
 def config_labels(runs: list[str]) -> list[str]:
   """A label per run from the config keys whose values differ between the runs (e.g. 'tau=5 alpha_bias=0.5');
-  the folders when no key tells them apart. Keys that only some of the configs hold are not compared."""
+  the folders when no key tells them apart. Keys that only some of the configs hold are not compared, and a
+  run's label leaves out the keys its mode does not read (UNUSED_KEYS)."""
   from omegaconf import OmegaConf
 
   def flat(d, prefix=""):
@@ -103,7 +108,7 @@ def config_labels(runs: list[str]) -> list[str]:
   # A key that some configs lack (written before the key existed) does not tell runs apart.
   keys = sorted(set.intersection(*(set(c) for c in cfgs)) - LABEL_SKIP) if cfgs else []
   differ = [k for k in keys if len({repr(c[k]) for c in cfgs}) > 1]
-  labels = [" ".join(f"{k}={c.get(k)}" for k in differ) for c in cfgs]
+  labels = [" ".join(f"{k}={c.get(k)}" for k in differ if k not in UNUSED_KEYS.get(c.get("mode"), ())) for c in cfgs]
   return labels if all(labels) and len(set(labels)) == len(labels) else [os.path.normpath(r) for r in runs]
 
 

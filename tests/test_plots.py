@@ -111,6 +111,13 @@ def test_config_labels_name_the_keys_that_differ(tmp_path):
   OmegaConf.save(newer, os.path.join(same[1], "config.yaml"))
   assert plots.config_labels(same) == [os.path.normpath(r) for r in same]
   assert plots.config_labels([runs[0], same[1]]) == ["tau=5", "tau=10"]
+  # A flat run's label leaves out the manager's keys, a hierarchical run's the flat ones.
+  for run, mode, manager_reward, flat_reward in ((runs[0], "hierarchical", "blended", "task"), (same[0], "flat", "task", "blended")):
+    cfg = OmegaConf.load(os.path.join(run, "config.yaml"))
+    cfg.mode, cfg.manager_reward, cfg.flat_reward = mode, manager_reward, flat_reward
+    OmegaConf.save(cfg, os.path.join(run, "config.yaml"))
+  assert plots.config_labels([runs[0], same[0]]) == ["manager_reward=blended mode=hierarchical tau=5",
+                                                     "flat_reward=blended mode=flat tau=10"]
 
 
 def test_tail_mean_is_a_window_in_env_steps_not_in_rows():
