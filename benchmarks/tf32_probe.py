@@ -161,7 +161,8 @@ def main(argv=None):
                             f" @{r['step']:,}, {r['episodes']} episodes",
                     **{f"{k} f32 / tf32": f"{r[f'{k}_rate_f32']:.1%} / {r[f'{k}_rate_tf32']:.1%}"
                        for k in ("reached", "grasped", "lifted", "success")}})
-  return report("tf32_probe", rows, args.out, table=table)
+  keys = list(dict.fromkeys(k for r in table for k in r))  # the physics and the policy rows have their own columns
+  return report("tf32_probe", rows, args.out, table=[{k: r.get(k, "-") for k in keys} for r in table])
 
 
 if __name__ == "__main__":
