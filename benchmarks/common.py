@@ -40,14 +40,14 @@ def timed(fn, *args):
 
 def report(name: str, rows: list[dict], out: str | None = None, table: list[dict] | None = None, **meta) -> str:
   """Print rows (or `table`, the same rows put for reading) as a table and write rows, with the device,
-  date and commit, as JSON."""
+  date and commit, as JSON. The table's columns are all rows' keys; a row without one shows '-'."""
   table = table or rows
-  keys = list(table[0])
-  widths = [max(len(k), *(len(_fmt(r[k])) for r in table)) for k in keys]
+  keys = list(dict.fromkeys(k for r in table for k in r))  # rows of different kinds may have their own columns
+  widths = [max(len(k), *(len(_fmt(r.get(k, "-"))) for r in table)) for k in keys]
   print(" | ".join(k.rjust(w) for k, w in zip(keys, widths)))
   print("-+-".join("-" * w for w in widths))
   for r in table:
-    print(" | ".join(_fmt(r[k]).rjust(w) for k, w in zip(keys, widths)))
+    print(" | ".join(_fmt(r.get(k, "-")).rjust(w) for k, w in zip(keys, widths)))
   record = {"benchmark": name, "device": device_name(), "jax": jax.__version__, "commit": START_COMMIT,
             "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
             **meta, "rows": rows}

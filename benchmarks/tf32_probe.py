@@ -161,8 +161,7 @@ def main(argv=None):
                             f" @{r['step']:,}, {r['episodes']} episodes",
                     **{f"{k} f32 / tf32": f"{r[f'{k}_rate_f32']:.1%} / {r[f'{k}_rate_tf32']:.1%}"
                        for k in ("reached", "grasped", "lifted", "success")}})
-  keys = list(dict.fromkeys(k for r in table for k in r))  # the physics and the policy rows have their own columns
-  return report("tf32_probe", rows, args.out, table=[{k: r.get(k, "-") for k in keys} for r in table])
+  return report("tf32_probe", rows, args.out, table=table)  # the physics and the policy rows have their own columns
 
 
 if __name__ == "__main__":
