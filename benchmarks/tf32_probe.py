@@ -2,6 +2,7 @@
 
     python benchmarks/tf32_probe.py                                   # the physics alone
     python benchmarks/tf32_probe.py --runs RUN_DIR [RUN_DIR ...]      # and each run's policy
+    python benchmarks/tf32_probe.py --train run_dir=R experiment=solve seed=2 [env.physics_precision=highest]
 
 On an H100 or H200, JAX computes a float32 dot at its default precision in TF32: each input is rounded
 to a 10-bit mantissa (float32 keeps 23). A CPU computes it in full float32. MJX sets no precision of its
@@ -15,6 +16,11 @@ rounds both inputs of every float32 dot in the physics (reset and step, the scop
   held after 200 control steps, under each;
 - with --runs: each run's deterministic policy (its networks in float32), --episodes episodes from the
   paper's home starts, under each physics; nothing is written into the run folders.
+- with --train OVERRIDES: `python -m hrl_mjx.train OVERRIDES` as a GPU would compute it, every float32 dot
+  at the default precision (networks, their gradients and the physics) rounded to TF32, and a dot at a
+  higher precision (the physics under env.physics_precision=highest) kept in float32; then --episodes
+  deterministic episodes from home under the same emulation (`hrl_mjx.evaluate`, into RUN_DIR/eval/).
+  The same overrides without the emulation are the CPU's float32 control.
 
 The emulation is an upper bound on the GPU's rounding: XLA on a GPU computes a matrix-vector product
 (and other dots it rewrites as a multiply and a reduction) in full float32, whatever the precision.
@@ -39,17 +45,24 @@ CHECKPOINTS = (1, 10, 50, 200)  # control steps at which the divergence is read
 
 
 def to_tf32(x: jax.Array) -> jax.Array:
-  """x rounded to TF32 (8-bit exponent, 10-bit mantissa, round to nearest even), kept as float32."""
+  """x rounded to TF32 (8-bit exponent, 10-bit mantissa, round to nearest even), kept as float32.
+  `lax.reduce_precision` has JAX's derivative rules, so gradients flow through it as through identity."""
   if x.dtype != jnp.float32:
     return x
-  bits = jax.lax.bitcast_convert_type(x, jnp.uint32)
-  bits = (bits + jnp.uint32(0xFFF) + ((bits >> 13) & 1)) & jnp.uint32(0xFFFFE000)
-  return jax.lax.bitcast_convert_type(bits, jnp.float32)
+  return jax.lax.reduce_precision(x, exponent_bits=8, mantissa_bits=10)
+
+
+def at_default_precision(precision) -> bool:
+  """Whether a dot_general's `precision` parameter is the default, which a GPU computes in TF32: unset,
+  or DEFAULT for both inputs. A dot traced under `jax.default_matmul_precision("highest")` (the physics
+  under env.physics_precision=highest) or given HIGHEST (two dots of MJX's convex collision) is not."""
+  return precision is None or precision == (jax.lax.Precision.DEFAULT, jax.lax.Precision.DEFAULT)
 
 
 @contextlib.contextmanager
 def emulate_tf32():
-  """While tracing inside it, every dot_general rounds its float32 inputs to TF32.
+  """While tracing inside it, every dot_general at the default precision rounds its float32 inputs to TF32,
+  as a GPU does; a dot at a higher precision stays in float32.
 
   jnp.dot, jnp.matmul and the like are jitted functions whose traces JAX caches by input shape, so the
   caches are cleared on the way in (a float32 trace would be reused without the rounding) and out."""
@@ -57,7 +70,12 @@ def emulate_tf32():
 
   prim = lax_internal.dot_general_p
   bind = prim.bind
-  prim.bind = lambda lhs, rhs, **params: bind(to_tf32(lhs), to_tf32(rhs), **params)
+  def tf32_bind(lhs, rhs, **params):
+    if at_default_precision(params.get("precision")):
+      lhs, rhs = to_tf32(lhs), to_tf32(rhs)
+    return bind(lhs, rhs, **params)
+
+  prim.bind = tf32_bind
   jax.clear_caches()
   try:
     yield
@@ -124,10 +142,30 @@ def policy_row(run_dir: str, episodes: int, seed: int) -> dict:
   return row
 
 
+def train_row(overrides: list[str], episodes: int, seed: int) -> dict:
+  """Train and evaluate one run under emulate_tf32 (see --train); its evaluation summary as a row."""
+  import time
+
+  from hrl_mjx import evaluate, train
+
+  train.prevalidate(overrides)  # one line and exit code 2 for a bad override, before anything is compiled
+  cfg = train.compose(overrides)
+  start = time.perf_counter()
+  with emulate_tf32():
+    run_dir, _ = train.run(cfg)
+    wall = time.perf_counter() - start
+    s = evaluate.evaluate(run_dir, episodes, seed)
+  return {"train": " ".join(overrides), "run_dir": os.path.abspath(run_dir), "wall_s": wall,
+          **{k: s[k] for k in ("step", "episodes", "episode_return", "reached_rate", "grasped_rate", "lifted_rate",
+                               "success_rate", "alpha_start", "alpha_end")}}
+
+
 def main(argv=None):
   p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
   p.add_argument("--envs", type=int, default=32, help="envs of the divergence and scripted-grasp rollouts")
   p.add_argument("--runs", nargs="*", default=[], metavar="RUN_DIR", help="trained runs to play under each physics")
+  p.add_argument("--train", nargs="+", metavar="OVERRIDE",
+                 help="train hrl_mjx.train with these overrides (run_dir=... among them) under emulated TF32 instead")
   p.add_argument("--episodes", type=int, default=256, help="evaluation episodes per run and physics")
   p.add_argument("--seed", type=int, default=12345, help="evaluation seed (as hrl_mjx.evaluate's)")
   p.add_argument("--out", default=None, help="JSON path (default benchmarks/results/tf32_probe_<platform>.json)")
@@ -145,6 +183,13 @@ def main(argv=None):
       check_run(run_dir)
   except UsageError as e:
     sys.exit(f"error: {e}")
+
+  if args.train:
+    row = train_row(args.train, args.episodes, args.seed)
+    table = [{"trained under TF32": row["train"], "wall s": f"{row['wall_s']:.0f}",
+              **{k: f"{row[f'{k}_rate']:.1%}" for k in ("reached", "grasped", "lifted", "success")},
+              "alpha start / end": f"{row['alpha_start']:.2f} / {row['alpha_end']:.2f}"}]
+    return report("tf32_train", [row], args.out, table=table)
 
   from hrl_mjx.envs import GraspConfig
 
