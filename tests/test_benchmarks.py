@@ -184,7 +184,8 @@ def test_pad_contact_a_damped_claw_sinks_less_into_the_box_and_still_lifts_it(tm
 
 
 def test_tf32_emulation_rounds_every_dot_input_to_ten_mantissa_bits_and_only_inside_its_scope():
-  """benchmarks/tf32_probe.py: round to nearest even at 10 mantissa bits, in jnp.dot, @ and einsum alike."""
+  """benchmarks/tf32_probe.py: round to nearest even at 10 mantissa bits, in jnp.dot, @ and einsum alike,
+  forward and backward, and only at the default precision."""
   import jax
   import jax.numpy as jnp
   import numpy as np
@@ -209,3 +210,14 @@ def test_tf32_emulation_rounds_every_dot_input_to_ten_mantissa_bits_and_only_ins
     assert abs(float(r[0, 0]) - exact) < 1e-6
   for r in inside:
     assert float(r[0, 0]) == 3.0
+
+  # As on a GPU: a dot asked for at the highest precision stays float32, and the gradient's dots are
+  # rounded too (d sum(a @ a) / da = 6 (1 + 2^-12) in float32, 6 from TF32 inputs), not zeroed.
+  grad = jax.grad(lambda a: (a @ a).sum())
+  with emulate_tf32():
+    with jax.default_matmul_precision("highest"):
+      high = jax.jit(lambda a: a @ a)(a)
+    g_tf32 = jax.jit(grad)(a)
+  assert abs(float(high[0, 0]) - exact) < 1e-6
+  np.testing.assert_array_equal(g_tf32, np.full((3, 3), 6.0, np.float32))
+  assert abs(float(grad(a)[0, 0]) - 6 * (1 + 2.0**-12)) < 1e-6
