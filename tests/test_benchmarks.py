@@ -221,3 +221,51 @@ def test_tf32_emulation_rounds_every_dot_input_to_ten_mantissa_bits_and_only_ins
   assert abs(float(high[0, 0]) - exact) < 1e-6
   np.testing.assert_array_equal(g_tf32, np.full((3, 3), 6.0, np.float32))
   assert abs(float(grad(a)[0, 0]) - 6 * (1 + 2.0**-12)) < 1e-6
+
+
+def _dots(jaxpr, found):
+  """(precision, whether every float32 input comes straight from a reduce_precision) of each dot_general
+  in `jaxpr` and the jaxprs nested in its equations (scan, cond, pjit bodies)."""
+  import numpy as np
+
+  made = {id(v): e.primitive.name for e in jaxpr.eqns for v in e.outvars}
+  for e in jaxpr.eqns:
+    if e.primitive.name == "dot_general":
+      floats = [v for v in e.invars if v.aval.dtype == np.float32]
+      found.append((e.params["precision"], bool(floats) and all(made.get(id(v)) == "reduce_precision" for v in floats)))
+    for value in e.params.values():
+      for sub in value if isinstance(value, (tuple, list)) else (value,):
+        sub = getattr(sub, "jaxpr", sub)  # a ClosedJaxpr holds its Jaxpr
+        if hasattr(sub, "eqns"):
+          _dots(sub, found)
+  return found
+
+
+def test_tf32_training_rounds_networks_gradients_and_physics_but_not_a_highest_precision_physics():
+  """tf32_probe --train traces the whole training iteration under the emulation: every default-precision dot
+  (rollout physics, the networks and PPO's gradients) gets TF32 inputs, as on a GPU; under
+  env.physics_precision=highest the physics' dots stay float32 and only the networks' are rounded."""
+  import jax
+
+  from benchmarks.tf32_probe import at_default_precision, emulate_tf32
+  from cli_utils import TINY
+  from hrl_mjx.envs import GraspEnv
+  from hrl_mjx.train import build_configs, compose
+  from hrl_mjx.trainer import make_trainer
+
+  found = {}
+  for precision in ("default", "highest"):
+    train_cfg, env_cfg = build_configs(compose([*TINY, f"env.physics_precision={precision}"]))
+    trainer = make_trainer(GraspEnv(env_cfg), train_cfg)
+    state = jax.eval_shape(trainer.init, jax.random.PRNGKey(0))
+    with emulate_tf32():
+      found[precision] = _dots(jax.make_jaxpr(trainer.iteration)(state).jaxpr, [])
+  for precision, dots in found.items():
+    rounded = [r for p, r in dots if at_default_precision(p)]
+    assert rounded and all(rounded), precision  # every default-precision dot, none missed
+    assert not any(r for p, r in dots if not at_default_precision(p)), precision
+  default, highest = found["default"], found["highest"]
+  assert len(highest) == len(default)
+  kept = sum(not at_default_precision(p) for p, _ in highest) - sum(not at_default_precision(p) for p, _ in default)
+  assert kept > 50  # the physics' dots (test_env: over 50 in one step alone)
+  assert sum(at_default_precision(p) for p, _ in highest) > 0  # the networks' dots, forward and backward
