@@ -30,6 +30,7 @@ import argparse
 import contextlib
 import os
 import sys
+import time
 
 import jax
 import jax.numpy as jnp
@@ -144,8 +145,6 @@ def policy_row(run_dir: str, episodes: int, seed: int) -> dict:
 
 def train_row(overrides: list[str], episodes: int, seed: int) -> dict:
   """Train and evaluate one run under emulate_tf32 (see --train); its evaluation summary as a row."""
-  import time
-
   from hrl_mjx import evaluate, train
 
   train.prevalidate(overrides)  # one line and exit code 2 for a bad override, before anything is compiled
@@ -170,6 +169,8 @@ def main(argv=None):
   p.add_argument("--seed", type=int, default=12345, help="evaluation seed (as hrl_mjx.evaluate's)")
   p.add_argument("--out", default=None, help="JSON path (default benchmarks/results/tf32_probe_<platform>.json)")
   args = p.parse_args(argv)
+  if args.train and args.runs:
+    sys.exit("error: --train and --runs: pass one of them (--train plays its own run)")
   for key in ("envs", "episodes"):
     if getattr(args, key) < 1:
       sys.exit(f"error: --{key} {getattr(args, key)}: allowed are integers >= 1")
