@@ -269,3 +269,26 @@ def test_tf32_training_rounds_networks_gradients_and_physics_but_not_a_highest_p
   kept = sum(not at_default_precision(p) for p, _ in highest) - sum(not at_default_precision(p) for p, _ in default)
   assert kept > 50  # the physics' dots (test_env: over 50 in one step alone)
   assert sum(at_default_precision(p) for p, _ in highest) > 0  # the networks' dots, forward and backward
+
+
+def test_tf32_probe_plays_a_run_under_both_physics_and_its_float32_half_is_evaluates(trained, tmp_path):
+  """tf32_probe --runs: a run's deterministic policy under float32 physics gives exactly hrl_mjx.evaluate's
+  summary (same episodes and seed); under the emulated TF32 physics the same policy scores differently;
+  a folder that holds no run is refused before anything is compiled."""
+  import shutil
+
+  from benchmarks import tf32_probe
+  from cli_utils import ITERS
+  from hrl_mjx.evaluate import evaluate
+
+  run = str(tmp_path / "run")
+  shutil.copytree(trained, run, ignore=shutil.ignore_patterns("eval*"))
+  row = tf32_probe.policy_row(run, 4, 7)
+  s = evaluate(run, 4, 7)
+  keys = ("episode_return", "reached_rate", "grasped_rate", "lifted_rate", "success_rate")
+  assert row["step"] == s["step"] == ITERS and row["episodes"] == 4
+  assert {k: row[f"{k}_f32"] for k in keys} == {k: s[k] for k in keys}
+  assert abs(row["episode_return_tf32"] - row["episode_return_f32"]) > 1e-4 * abs(row["episode_return_f32"]), row
+  with pytest.raises(SystemExit, match="error: run_dir=.* is invalid"):
+    tf32_probe.main(["--runs", str(tmp_path / "missing"), "--out", str(tmp_path / "x.json")])
+  assert not (tmp_path / "x.json").exists()
