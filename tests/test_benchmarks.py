@@ -4,6 +4,7 @@ Its brax row is also our brax compatibility check: brax's own ppo.train trains G
 """
 
 import json
+import os
 
 import pytest
 
@@ -278,15 +279,15 @@ def test_tf32_probe_plays_a_run_under_both_physics_and_its_float32_half_is_evalu
   import shutil
 
   from benchmarks import tf32_probe
-  from cli_utils import ITERS
   from hrl_mjx.evaluate import evaluate
 
   run = str(tmp_path / "run")
   shutil.copytree(trained, run, ignore=shutil.ignore_patterns("eval*"))
+  (latest,) = os.listdir(os.path.join(run, "checkpoints", "latest"))  # ITERS, or ITERS + 2 after the resume test
   row = tf32_probe.policy_row(run, 4, 7)
   s = evaluate(run, 4, 7)
   keys = ("episode_return", "reached_rate", "grasped_rate", "lifted_rate", "success_rate")
-  assert row["step"] == s["step"] == ITERS and row["episodes"] == 4
+  assert row["step"] == s["step"] == int(latest) and row["episodes"] == 4
   assert {k: row[f"{k}_f32"] for k in keys} == {k: s[k] for k in keys}
   assert abs(row["episode_return_tf32"] - row["episode_return_f32"]) > 1e-4 * abs(row["episode_return_f32"]), row
   with pytest.raises(SystemExit, match="error: run_dir=.* is invalid"):
