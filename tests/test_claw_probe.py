@@ -72,3 +72,36 @@ def test_probe_checks_env_overrides_against_each_runs_own_config(trained, tmp_pa
   err = capsys.readouterr().err
   assert e.value.code == 2 and "env.sim_dt=0.02" in err and "ctrl_dt=0.01" in err and "Traceback" not in err
   assert not (tmp_path / "x.json").exists()
+
+
+def test_lift_override_raises_a_held_box_that_the_plain_env_leaves_down():
+  """close_lift's env: from a held start (the box enclosed on the first step) the override sends the hand
+  straight up, so the box rises with it; the plain env, given the same no-move actions, leaves it where it
+  started or lower (it slips down the pads by about 1.5 cm). A trigger on the wrong step or a move on the
+  wrong axis would break one of the two."""
+  from hrl_mjx.envs import GraspEnv
+  from hrl_mjx.envs.grasp import GraspConfig
+
+  cfg = GraspConfig(action_mode="cartesian", held_start=1.0, held_height=0.02, episode_length=20)
+  action = jax.numpy.array([0.0, 0.0, 0.0, -1.0])  # no move, claw shut
+  heights = {}
+  for name, env in (("plain", GraspEnv(cfg)), ("lift", claw_probe.variant_env("close_lift", 0.02)(cfg))):
+    step = jax.jit(env.step)
+    s = jax.jit(env.reset)(jax.random.PRNGKey(0))
+    h0 = float(s.metrics["object_height"])
+    for _ in range(8):
+      s = step(s, action)
+    heights[name] = (h0, float(s.metrics["object_height"]), float(s.metrics["grasped"]))
+    if name == "lift":
+      assert float(s.info["probe_on"]) == 1.0
+  (p0, p1, _), (l0, l1, l_grasped) = heights["plain"], heights["lift"]
+  assert p0 == l0 and p1 < p0 + 0.005, heights  # same start; no higher without the override
+  assert l1 - l0 > 0.03 and l_grasped == 1.0, heights  # 8 steps of up to 1 cm (5.8 cm measured): lifted, still held
+
+
+def test_lift_variants_are_refused_for_a_joint_mode_run(trained, tmp_path, capsys):
+  with pytest.raises(SystemExit) as e:
+    claw_probe.main([trained, "--variants", "learned,lift", "--out", str(tmp_path / "x.json")])
+  err = capsys.readouterr().err
+  assert e.value.code == 2 and "--variants='lift' is invalid" in err and "action_mode='joint'" in err
+  assert not (tmp_path / "x.json").exists()
