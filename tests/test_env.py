@@ -279,6 +279,23 @@ def test_held_start_puts_the_object_between_the_closed_pads():
   assert np.all(opened["grasped"] == 0.0) and np.all(opened["object_height"] < 0.002)
 
 
+def test_obs_contact_appends_each_pads_contact_flag():
+  """env.obs_contact: two flags after the rest of the observation, 1 where a pad touches the object. A
+  held start touches with both pads, a home start with neither; the rest of the observation is the
+  one the env gives without the key (same starts)."""
+  keys = jax.random.split(jax.random.PRNGKey(4), 32)
+  obs = {}
+  for flag in (False, True):
+    env = GraspEnv(GraspConfig(action_mode="cartesian", held_start=0.5, obs_contact=flag))
+    state = jax.jit(jax.vmap(env.reset))(keys)
+    obs[flag] = np.asarray(state.obs)
+    assert obs[flag].shape == (32, env.observation_size)
+  held = np.asarray(state.metrics["grasped"]) == 1.0
+  assert 0 < held.sum() < 32
+  np.testing.assert_array_equal(obs[True][:, :-2], obs[False])
+  np.testing.assert_array_equal(obs[True][:, -2:], np.repeat(held[:, None], 2, 1).astype(np.float32))
+
+
 @pytest.mark.parametrize("key, value", [("c1", 0.5), ("c2", -1.0), ("c3", 0.0), ("episode_length", 0),
                                         ("sim_dt", 0.03), ("min_start_dist", 5.0), ("action_mode", "torque"),
                                         ("hand_step", 0.0), ("grip_lift", -1.0),
@@ -286,7 +303,7 @@ def test_held_start_puts_the_object_between_the_closed_pads():
                                         ("held_height", 0.005), ("solver", "pgs"), ("solver", ["newton"]), ("solver_iterations", 0),
                                         ("solver_iterations", 10**10),
                                         ("ls_iterations", 2.5), ("finger_damping", -1.0),
-                                        ("physics_precision", "tf32")])
+                                        ("physics_precision", "tf32"), ("obs_contact", "yes")])
 def test_config_refuses_bad_values(key, value):
   with pytest.raises(ValueError, match=f"env.{key}"):
     dataclasses.replace(GraspConfig(), **{key: value})

@@ -18,6 +18,7 @@ near_height: 0.06         # ... the hand this far above the object's centre (met
 near_noise: 0.02          # ... each coordinate moved by up to this much (metres)
 held_start: 0.0           # beyond the paper: share of training episodes that start with the object held between the closed pads (a reverse curriculum for the lift); near_start + held_start <= 1
 held_height: 0.05         # ... the object lifted uniformly between 1 cm and this much above its rest (metres)
+obs_contact: false        # beyond the paper: the observation also holds each pad's contact with the object (two 0/1 flags)
 c1: -1.0                  # eq. 16 weight of d(H, C); must be < 0
 c2: 1.0                   # eq. 16 bonus for d(H, C) < reach_eps; must be > 0
 c3: -2.0                  # eq. 16 weight of d(FT1, FT2); must be < 0

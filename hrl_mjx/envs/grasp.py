@@ -109,6 +109,10 @@ class GraspConfig:
   # cartesian only: the same, but only for the part of the move that the workspace clips away (in
   # units of hand_step): moving freely costs nothing, so the worker's exploration noise is not taxed.
   wall_cost: float = 0.0
+  # Beyond the paper: the observation also holds each pad's contact with the object (two 0/1 flags, as a
+  # gripper's touch sensors give). Without them a gripping claw and a claw about to grip look alike
+  # but for the distances (benchmarks/RESULTS.md, session 25).
+  obs_contact: bool = False
 
   def __post_init__(self):
     checks = [
@@ -142,6 +146,7 @@ class GraspConfig:
          ">= 0, and 0 unless action_mode=cartesian"),
         ("reach_shape", self.reach_shape in REACH_SHAPES, f"one of {', '.join(REACH_SHAPES)}"),
         ("grip_close_radius", self.grip_close_radius >= 0, ">= 0 (0: eq. 16 as written)"),
+        ("obs_contact", isinstance(self.obs_contact, bool), "true or false"),
         ("object_x", self.object_x[0] <= self.object_x[1], "a (low, high) pair with low <= high"),
         ("object_y", self.object_y[0] <= self.object_y[1], "a (low, high) pair with low <= high"),
     ]
@@ -251,7 +256,7 @@ class GraspEnv(Env):
 
   @property
   def observation_size(self) -> int:
-    return 2 * self._nq_robot + 3 * 3 + 3 + 3 * self._cartesian
+    return 2 * self._nq_robot + 3 * 3 + 3 + 3 * self._cartesian + 2 * self.config.obs_contact
 
   @property
   def action_size(self) -> int:
@@ -413,7 +418,8 @@ class GraspEnv(Env):
     obs = jnp.concatenate([
         data.qpos[: self._nq_robot], data.qvel[: self._nq_robot], hand, obj, obj - hand,
         finger_dist[None], height[None], progress[None]]
-        + ([info["hand_target"] - hand] if self._cartesian else []))
+        + ([info["hand_target"] - hand] if self._cartesian else [])
+        + ([jnp.stack(touching).astype(jnp.float32)] if cfg.obs_contact else []))
     metrics = {
         "hand_object_dist": d,
         "finger_dist": finger_dist,
