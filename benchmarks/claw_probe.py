@@ -147,12 +147,13 @@ def main(argv=None) -> int:
   p.add_argument("runs", nargs="+", help="run folders (config.yaml and checkpoints/latest)")
   p.add_argument("--episodes", type=int, default=128)
   p.add_argument("--radius", type=float, default=None, help="metres; default: the run's env.reach_eps")
-  p.add_argument("--variants", default=",".join(VARIANTS), help=f"comma-separated, of {', '.join(VARIANTS)}")
+  p.add_argument("--variants", default=None, help=f"comma-separated, of {', '.join(VARIANTS)} "
+                 "(default: all, less the lift variants for a joint-mode run)")
   p.add_argument("--env", action="append", default=[], metavar="KEY=VALUE",
                  help=f"play in a changed scene (repeatable), KEY one of {', '.join(ENV_KEYS)}")
   p.add_argument("--out", default=None, help="JSON path (default benchmarks/results/claw_probe_<platform>.json)")
   a = p.parse_args(argv)
-  variants = a.variants.split(",")
+  variants = a.variants.split(",") if a.variants else list(VARIANTS)
   bad = [v for v in variants if v not in VARIANTS]
   if bad:
     p.error(f"--variants={bad[0]!r} is invalid: must be among {', '.join(VARIANTS)}")
@@ -164,21 +165,25 @@ def main(argv=None) -> int:
     env = parse_env(a.env)
   except ValueError as e:
     p.error(str(e))
+  plays = {}  # run -> its variants
   for run in a.runs:  # every run, with the --env values on its own config, before the first one compiles
     try:
       _, env_cfg = run_configs(run, env_overrides=env)
     except UsageError as e:
       p.error(str(e))
     lifts = [v for v in variants if v in LIFT_VARIANTS]
+    plays[run] = variants
     if lifts and env_cfg.action_mode != "cartesian":
-      p.error(f"--variants={lifts[0]!r} is invalid for {run}: env.action_mode={env_cfg.action_mode!r}, "
-              f"the lift variants need env.action_mode='cartesian'")
+      if a.variants:
+        p.error(f"--variants={lifts[0]!r} is invalid for {run}: env.action_mode={env_cfg.action_mode!r}, "
+                f"the lift variants need env.action_mode='cartesian'")
+      plays[run] = [v for v in variants if v not in LIFT_VARIANTS]
   rows = []
   for run in a.runs:
     radius = a.radius
     if radius is None:
       radius = float(OmegaConf.load(os.path.join(run, "config.yaml")).env.reach_eps)
-    rows += [probe(run, v, a.episodes, radius, env=env) | {"radius": radius} for v in variants]
+    rows += [probe(run, v, a.episodes, radius, env=env) | {"radius": radius} for v in plays[run]]
   table = [{"run": os.path.basename(os.path.normpath(r["run"])) if len(a.runs) == 1 else r["run"],
             **{k: round(v, 3) if isinstance(v, float) else v for k, v in r.items() if k != "run"}} for r in rows]
   report("claw_probe", rows, a.out, table=table, episodes=a.episodes, env=env)
