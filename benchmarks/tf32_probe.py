@@ -3,6 +3,7 @@
     python benchmarks/tf32_probe.py                                   # the physics alone
     python benchmarks/tf32_probe.py --runs RUN_DIR [RUN_DIR ...]      # and each run's policy
     python benchmarks/tf32_probe.py --train run_dir=R experiment=solve seed=2 [env.physics_precision=highest]
+    python benchmarks/tf32_probe.py --train resume=R                  # continue a stopped --train run
 
 On an H100 or H200, JAX computes a float32 dot at its default precision in TF32: each input is rounded
 to a 10-bit mantissa (float32 keeps 23). A CPU computes it in full float32. MJX sets no precision of its
@@ -149,6 +150,8 @@ def train_row(overrides: list[str], episodes: int, seed: int) -> dict:
 
   train.prevalidate(overrides)  # one line and exit code 2 for a bad override, before anything is compiled
   cfg = train.compose(overrides)
+  if cfg.resume:  # as the CLI does: the saved run's config, total_steps from the command line if given
+    cfg = train.resolve_resume(cfg, overrides)
   start = time.perf_counter()
   with emulate_tf32():
     run_dir, _ = train.run(cfg)

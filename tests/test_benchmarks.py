@@ -293,3 +293,30 @@ def test_tf32_probe_plays_a_run_under_both_physics_and_its_float32_half_is_evalu
   with pytest.raises(SystemExit, match="error: run_dir=.* is invalid"):
     tf32_probe.main(["--runs", str(tmp_path / "missing"), "--out", str(tmp_path / "x.json")])
   assert not (tmp_path / "x.json").exists()
+
+
+def test_tf32_probe_train_resumes_a_stopped_run_with_its_saved_config(trained, tmp_path, monkeypatch):
+  """--train resume=R continues R as the CLI does: R's saved config (its folder, seed, env) with
+  total_steps from the command line, not a fresh default run in a new folder. Training and evaluation
+  are replaced by recorders: what is checked is the config they are handed."""
+  import shutil
+
+  from omegaconf import OmegaConf
+
+  from benchmarks import tf32_probe
+  from cli_utils import ITERS, STEPS_PER_ITER
+  from hrl_mjx import evaluate, train
+
+  run = str(tmp_path / "run")
+  shutil.copytree(trained, run)
+  saved = OmegaConf.load(os.path.join(run, "config.yaml"))
+  seen = {}
+  monkeypatch.setattr(train, "run", lambda cfg: (seen.setdefault("cfg", cfg).run_dir, None))
+  monkeypatch.setattr(evaluate, "evaluate", lambda run_dir, episodes, seed: {k: 0 for k in (
+      "step", "episodes", "episode_return", "reached_rate", "grasped_rate", "lifted_rate", "success_rate",
+      "alpha_start", "alpha_end")})
+  row = tf32_probe.train_row([f"resume={run}", f"total_steps={(ITERS + 5) * STEPS_PER_ITER}"], 4, 0)
+  cfg = seen["cfg"]
+  assert cfg.run_dir == run == row["run_dir"] and cfg.resume == run
+  assert cfg.total_steps == (ITERS + 5) * STEPS_PER_ITER != saved.total_steps
+  assert cfg.env == saved.env and cfg.envs == saved.envs and cfg.tau == saved.tau
