@@ -44,7 +44,7 @@ from common import report  # noqa: E402
 
 from hrl_mjx.envs import GraspEnv  # noqa: E402
 from hrl_mjx.envs.grasp import GraspConfig  # noqa: E402
-from hrl_mjx.evaluate import load_run, run_configs, summarize  # noqa: E402
+from hrl_mjx.evaluate import enclosed_steps, load_run, run_configs, summarize  # noqa: E402
 from hrl_mjx.train import UsageError  # noqa: E402
 
 VARIANTS = ("learned", "close", "close_hold", "lift", "close_lift")
@@ -126,15 +126,14 @@ def probe(run_dir: str, variant: str, episodes: int, radius: float, seed: int = 
           "blended_return": float((alpha * sub[..., 0] + (1 - alpha) * sub[..., 1]).sum(0).mean()),
           "within_eps": float(np.mean(np.asarray(wb.info["hand_object_dist"]) < eps)),
           "final_claw_cm": 100 * s["final_finger_dist"], "final_hand_box_cm": 100 * s["final_hand_object_dist"],
-          "alpha_mean": float(alpha.mean()), **grasped_actions(wb, trainer.env.enclosed_width)}
+          "alpha_mean": float(alpha.mean()), **enclosed_actions(wb, trainer.env.enclosed_width)}
 
 
-def grasped_actions(wb, enclosed_width: float) -> dict:
+def enclosed_actions(wb, enclosed_width: float) -> dict:
   """The policy's own mean claw command (-1 shut, +1 open) and, for a cartesian run, its mean z move (+1 up
   at full speed) over the steps where the box is enclosed; NaN when no step is. Overridden variants report
   what the policy asked for, not what the override did."""
-  info = wb.info
-  enclosed = (np.asarray(info["grasped"]) > 0) & (np.asarray(info["finger_dist"]) >= enclosed_width)
+  enclosed = enclosed_steps(wb.info, enclosed_width)
   act = np.clip(np.asarray(wb.action), -1.0, 1.0)[enclosed]  # [steps, action_size]
   out = {"enclosed_steps": float(enclosed.mean()), "enclosed_claw_cmd": float(act[:, -1].mean()) if len(act) else float("nan")}
   if act.shape[-1] == 4:  # cartesian: x, y, z move + claw

@@ -79,6 +79,13 @@ def load_run(run_dir: str, checkpoint: str = "latest", near_start: float | None 
   return trainer, state, step
 
 
+def enclosed_steps(info: dict, enclosed_width: float):
+  """[T, episodes] bool: the steps with the box between the pads (see summarize's enclosed_rate)."""
+  import numpy as np
+
+  return (np.asarray(info["grasped"]) > 0) & (np.asarray(info["finger_dist"]) >= enclosed_width)
+
+
 def summarize(wb, enclosed_width: float) -> dict:
   """Success rates, return and alpha of a batch of evaluation episodes (a host WorkerBatch [T, episodes]).
 
@@ -93,7 +100,7 @@ def summarize(wb, enclosed_width: float) -> dict:
 
   alpha = np.asarray(wb.alpha)  # [T, episodes]
   flags = np.asarray(wb.info["ep_flags"])[-1]  # ever reached / grasped / lifted
-  enclosed = (np.asarray(wb.info["grasped"]) > 0) & (np.asarray(wb.info["finger_dist"]) >= enclosed_width)
+  enclosed = enclosed_steps(wb.info, enclosed_width)
   return {
       "episodes": int(alpha.shape[1]), "episode_length": int(alpha.shape[0]),
       "episode_return": float(np.mean(wb.info["ep_task_return"][-1])),

@@ -110,8 +110,8 @@ class GraspConfig:
   # units of hand_step): moving freely costs nothing, so the worker's exploration noise is not taxed.
   wall_cost: float = 0.0
   # Beyond the paper: the observation also holds each pad's contact with the object (two 0/1 flags, as a
-  # gripper's touch sensors give). Without them a gripping claw and a claw about to grip look alike
-  # but for the distances (benchmarks/RESULTS.md, session 25).
+  # gripper's touch sensors give). It did not help the two runs that grip and never lift
+  # (benchmarks/RESULTS.md, session 25).
   obs_contact: bool = False
 
   def __post_init__(self):
