@@ -17,6 +17,11 @@
 #   the last updates undid a policy that had lifted in 97 % of episodes (14.5 % at the end); with the
 #   schedule three CPU seeds ended at 100, 98.5 and 95.1 % (benchmarks/RESULTS.md). Set total_steps to the
 #   budget you will train for: a run stopped early keeps a rate that has not fallen yet.
+# - a lift curriculum and a wider worker (session 26): a quarter of the training episodes start with the box
+#   held between the closed pads, 1-8 cm up (env.held_start, env.held_height; evaluation always starts at
+#   home), and 10x the worker's entropy bonus (algo.ent_coef=0.01). Without them about one run in three
+#   gripped in every episode and never lifted: its claw had never been in the air with the box, and
+#   opened there (sessions 20-25). With both, every run tried passed 90 % (benchmarks/RESULTS.md, session 26).
 mode: hierarchical
 tau: 10
 envs: 256                  # 256 x 8 minibatches (session 20): on an H100 100 / 95.4 / 0 % (seeds 0-2) in 143 s for all three with compile; 1,024 x 4 for 12M steps gave 99.1 / 52.9 / 0 % (sessions 9, 11); 4,096 x 16 never lifted in 50M
@@ -35,6 +40,8 @@ env:
   grip_close_radius: 0.03
   reach_shape: tanh
   move_cost: 0.02          # every reward pays 0.02 |xyz move|^2: pressing into the table is no longer free
+  held_start: 0.25         # share of training episodes that start with the box held (a reverse curriculum for the lift)
+  held_height: 0.08        # ... lifted uniformly 1 cm to 8 cm above its rest
 algo:
   windows_per_iter: 2
   gamma: 0.97
@@ -45,3 +52,4 @@ algo:
   obs_std_min: 0.01
   worker_mean: tanh
   lr_schedule: linear
+  ent_coef: 0.01            # 10x the default: the worker's claw noise stays wide enough to try holding in the air
