@@ -24,7 +24,7 @@
 #   opened there (sessions 20-25). With both, every run tried passed 90 % (benchmarks/RESULTS.md, session 26).
 mode: hierarchical
 tau: 10
-envs: 256                  # 256 x 8 minibatches (session 20): on an H100 100 / 95.4 / 0 % (seeds 0-2) in 143 s for all three with compile; 1,024 x 4 for 12M steps gave 99.1 / 52.9 / 0 % (sessions 9, 11); 4,096 x 16 never lifted in 50M
+envs: 256                  # 256 x 8 minibatches (session 20, before held starts and ent_coef): on an H100 100 / 95.4 / 0 % (seeds 0-2) in 143 s for all three with compile; 1,024 x 4 for 12M steps gave 99.1 / 52.9 / 0 % (sessions 9, 11); 4,096 x 16 never lifted in 50M
 total_steps: 3500000       # on the CPU (2 cores) about 22 minutes: 86.0 / 98.1 / 98.7 % (session 15)
 lr: 1.0e-3
 manager_lr: 1.0e-3
