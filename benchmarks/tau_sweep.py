@@ -11,7 +11,8 @@ the baselines once (flat PPO on the task reward, on a fixed blend alpha = 0.5 an
 schedule alpha from 1 to 0; Klimek et al.'s two frozen skills under a hard-choice manager, its skills
 pre-trained first as two more flat cells), all at the same budget and seeds. The seeds of one cell train in one
 jitted computation (`jax.vmap` of `Trainer.train` over PRNG keys); every cell runs in a fresh
-process, so compile caches and device memory do not leak between cells; its output goes to OUT/logs/.
+process, so compile caches and device memory do not leak between cells; its output goes to OUT/logs/,
+and the console gets each running cell's progress bar every 30 s.
 
 Each seed is written as a run folder (config.yaml, metrics.csv, checkpoints/latest, eval/summary.json,
 eval/alpha_trace.csv) under OUT/<cell>/<seed>, so `python -m hrl_mjx.plots OUT/<cell>` and the
@@ -24,6 +25,7 @@ from __future__ import annotations
 import argparse
 import csv
 import dataclasses
+import functools
 import json
 import os
 import signal
@@ -51,6 +53,7 @@ def skill_dir(out: str, skill: str, seed: int) -> str:
 
 QUICK = ["envs=16", "env.episode_length=40", "algo.windows_per_iter=2", "algo.worker_hidden=[32,32]",
          "algo.manager_hidden=[16]", "algo.num_minibatches=2"]
+PROGRESS_S = 30.0  # seconds between a cell's progress-bar updates, and between run_cells' relays of them
 FIELDS = ("episode_return", "success_rate", "reached_rate", "grasped_rate", "lifted_rate", "alpha_start", "alpha_end")
 
 
@@ -82,6 +85,7 @@ def run_cell(name: str, overrides: list[str], seeds: int, eval_episodes: int, ou
   from hrl_mjx.skills import load_skill
   from hrl_mjx.train import build_configs, compose, enable_compilation_cache
   from hrl_mjx.trainer import make_trainer
+  from tqdm.auto import tqdm
 
   enable_compilation_cache()
   if name in KLIMEK:  # the first seed's skills give the structure; every seed gets its own below
@@ -98,12 +102,22 @@ def run_cell(name: str, overrides: list[str], seeds: int, eval_episodes: int, ou
     skills = [{k: load_skill(skill_dir(out, k, s)).params for k in ("reacher", "gripper")}
               for s in ids]
     states = states.replace(worker_params=jax.tree.map(lambda *x: jax.numpy.stack(x), *skills))
+  per_iter = train_cfg.steps_per_iter
+  # stderr (OUT/logs/<cell>.err) gets a progress bar, whose latest line run_cells relays to the console.
+  bar = tqdm(total=train_cfg.num_iterations * per_iter * seeds, unit="step", unit_scale=True, mininterval=PROGRESS_S,
+             desc=f"{name} ({seeds} seeds)", file=sys.stderr)
+
+  def tick(i):  # once per iteration of all seeds (i is not batched)
+    bar.update(per_iter * seeds)
+
   start = time.perf_counter()
-  train = jax.jit(jax.vmap(trainer.train_from)).lower(states).compile()  # ahead of time: compile timed apart
-  compile_s = time.perf_counter() - start
+  train = jax.jit(jax.vmap(functools.partial(trainer.train_from, on_iteration=tick))).lower(states).compile()
+  compile_s = time.perf_counter() - start  # ahead of time: compile timed apart
+  bar.reset()  # its clock (rate, time left) from here: the compile is not training
   start = time.perf_counter()
   states, metrics = jax.block_until_ready(train(states))
   train_s = time.perf_counter() - start
+  bar.close()
   # Every cell is evaluated from the paper's home starts, also the gripper skill trained near the object.
   home = trainer if env_cfg.near_start == env_cfg.held_start == 0 else make_trainer(
       GraspEnv(dataclasses.replace(env_cfg, near_start=0.0, held_start=0.0)), train_cfg)
@@ -111,7 +125,6 @@ def run_cell(name: str, overrides: list[str], seeds: int, eval_episodes: int, ou
   eval_keys = jax.numpy.stack([jax.random.fold_in(jax.random.PRNGKey(12345), s) for s in ids])  # by seed alone
   wb = jax.device_get(evaluate(states, eval_keys))
   metrics = jax.device_get(metrics)
-  per_iter = train_cfg.steps_per_iter
   seed_rows = []
   for i, s in enumerate(ids):
     folder = os.path.join(out, name, str(s))
@@ -177,6 +190,7 @@ class _Scheduler:
   def __init__(self, command, waits, parallel, out, env):
     self.command, self.waits, self.parallel, self.out, self.env = command, waits, parallel, out, env
     self.running, self.rows, self.failed = {}, {}, []
+    self.relay_s, self.relayed, self.last_relay = PROGRESS_S, {}, time.monotonic()
 
   def run(self, cells):
     """Start what is ready, collect what ended, until nothing is pending or running."""
@@ -194,6 +208,20 @@ class _Scheduler:
       time.sleep(0.2)
       for name in [n for n, (proc, _) in self.running.items() if proc.poll() is not None]:
         self.collect(name, total)
+      if time.monotonic() - self.last_relay >= self.relay_s:
+        self.relay()
+
+  def relay(self):
+    """Print each running cell's latest stderr line (its progress bar, which tqdm redraws with \\r) if new."""
+    self.last_relay = time.monotonic()
+    for name, (_, logs) in self.running.items():
+      with open(logs[1], "rb") as e:
+        e.seek(max(0, os.path.getsize(logs[1]) - 4096))
+        lines = [x.strip() for x in e.read().decode(errors="replace").replace("\r", "\n").split("\n")]
+      line = next((x for x in reversed(lines) if x), "")
+      if line and line != self.relayed.get(name):
+        self.relayed[name] = line
+        print(f"  {name}: {line}", flush=True)
 
   def start(self, name, overrides):
     logs = [os.path.join(self.out, "logs", f"{name}.{ext}") for ext in ("out", "err")]  # files: a pipe could fill

@@ -86,6 +86,24 @@ def test_sweep_runs_cells_in_parallel_and_the_klimek_manager_after_its_skills(tm
   assert (tmp_path / "out" / "logs" / "flat_task.out").read_text().strip() == '{"cell": "flat_task"}'
 
 
+def test_sweep_relays_each_running_cells_latest_progress_line(tmp_path, monkeypatch, capsys):
+  """A cell's progress bar (tqdm redraws it on stderr with \\r) reaches the console as its latest line,
+  each new line once, and only while the cell runs."""
+  import sys
+
+  from benchmarks import tau_sweep
+
+  code = ("import sys, time; [(sys.stderr.write(f'\\rtrain {k}/3'), sys.stderr.flush(), time.sleep(0.5)) "
+          "for k in range(1, 4)]; print('{\"cell\": \"a\"}')")
+  monkeypatch.setattr(tau_sweep, "PROGRESS_S", 0.1)
+  rows = tau_sweep.run_cells([("a", [])], [], 1, 1, str(tmp_path / "out"), command=lambda n, o: [sys.executable, "-c", code])
+  relayed = [x for x in capsys.readouterr().out.splitlines() if x.startswith("  a: ")]
+  assert rows == [{"cell": "a"}]
+  ks = [int(x.split()[-1].split("/")[0]) for x in relayed]
+  assert relayed == [f"  a: train {k}/3" for k in ks]  # the latest line alone, not the file's whole stderr
+  assert len(ks) >= 2 and ks == sorted(set(ks))  # every update, 0.5 s apart, once and in order
+
+
 def test_sweep_names_the_cells_that_failed_and_skips_what_waits_on_them(tmp_path):
   import pytest
 

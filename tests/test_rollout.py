@@ -214,3 +214,22 @@ def test_episode_alpha_is_per_episode_across_iterations():
   np.testing.assert_allclose(m2["episode_alpha_mean"], want, rtol=1e-6)
   np.testing.assert_allclose(m2["episode_alpha_start"], np.mean([a1[0, 1], a1[0, 3], a2[0, 0]]), rtol=1e-6)
   np.testing.assert_allclose(m2["episode_alpha_end"], np.mean([a2[9, 1], a2[9, 3], a2[6, 0]]), rtol=1e-6)
+
+
+def test_train_from_reports_each_iteration_once_under_vmap_and_trains_the_same():
+  """on_iteration (a progress bar's tick) is called once per iteration, with its index, also when seeds are
+  vmapped; the states trained with it equal those trained without."""
+  env = CountingEnv([7.0, 0.0])
+  cfg = TrainConfig(tau=TAU, envs=2, episode_length=20, windows_per_iter=2, num_minibatches=1, total_steps=60,
+                    mode="hierarchical", worker_hidden=(8,), manager_hidden=(8,))
+  trainer = make_trainer(env, cfg)
+  assert cfg.num_iterations == 3
+  states = jax.vmap(trainer.init)(jax.random.split(jax.random.PRNGKey(0), 2))
+  seen = []
+  ticked, _ = jax.jit(jax.vmap(lambda s: trainer.train_from(s, on_iteration=lambda i: seen.append(int(i)))))(states)
+  plain, _ = jax.jit(jax.vmap(trainer.train_from))(states)
+  jax.block_until_ready(ticked)
+  jax.effects_barrier()
+  assert sorted(seen) == [0, 1, 2]
+  same = jax.tree.map(lambda a, b: np.array_equal(np.asarray(a), np.asarray(b)), ticked, plain)
+  assert all(jax.tree.leaves(same)) and int(ticked.iteration[0]) == 3
