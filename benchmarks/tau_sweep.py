@@ -105,7 +105,7 @@ def run_cell(name: str, overrides: list[str], seeds: int, eval_episodes: int, ou
   per_iter = train_cfg.steps_per_iter
   # stderr (OUT/logs/<cell>.err) gets a progress bar, whose latest line run_cells relays to the console.
   bar = tqdm(total=train_cfg.num_iterations * per_iter * seeds, unit="step", unit_scale=True, mininterval=PROGRESS_S,
-             desc=f"{name} ({seeds} seeds)", file=sys.stderr)
+             desc=f"{name} (seed{'s' if seeds > 1 else ''} {', '.join(map(str, ids))})", file=sys.stderr)
 
   def tick(i):  # once per iteration of all seeds (i is not batched)
     bar.update(per_iter * seeds)
