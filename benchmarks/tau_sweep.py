@@ -117,6 +117,7 @@ def run_cell(name: str, overrides: list[str], seeds: int, eval_episodes: int, ou
   start = time.perf_counter()
   states, metrics = jax.block_until_ready(train(states))
   train_s = time.perf_counter() - start
+  jax.effects_barrier()  # the last ticks, which need not have run when the result is ready
   bar.close()
   # Every cell is evaluated from the paper's home starts, also the gripper skill trained near the object.
   home = trainer if env_cfg.near_start == env_cfg.held_start == 0 else make_trainer(
