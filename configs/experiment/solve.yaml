@@ -21,7 +21,8 @@
 #   held between the closed pads, 1-8 cm up (env.held_start, env.held_height; evaluation always starts at
 #   home), and 10x the worker's entropy bonus (algo.ent_coef=0.01). Without them about one run in three
 #   gripped in every episode and never lifted: its claw had never been in the air with the box, and
-#   opened there (sessions 20-25). With both, every run tried passed 90 % (benchmarks/RESULTS.md, session 26).
+#   opened there (sessions 20-25). With both, 7 of 8 runs passed 90 % (benchmarks/RESULTS.md, sessions 26, 27;
+#   seed 1 in plain CPU float32 still grips and never lifts, as flat PPO's seed 1 does).
 mode: hierarchical
 tau: 10
 envs: 256                  # 256 x 8 minibatches (session 20, before held starts and ent_coef): on an H100 100 / 95.4 / 0 % (seeds 0-2) in 143 s for all three with compile; 1,024 x 4 for 12M steps gave 99.1 / 52.9 / 0 % (sessions 9, 11); 4,096 x 16 never lifted in 50M
