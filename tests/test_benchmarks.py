@@ -88,7 +88,7 @@ def test_sweep_runs_cells_in_parallel_and_the_klimek_manager_after_its_skills(tm
 
 def test_sweep_relays_each_running_cells_latest_progress_line(tmp_path, monkeypatch, capsys):
   """A cell's progress bar (tqdm redraws it on stderr with \\r) reaches the console as its latest line,
-  each new line once, and only while the cell runs."""
+  each new line once."""
   import sys
 
   from benchmarks import tau_sweep
