@@ -68,6 +68,7 @@ class TrainConfig:
   worker_hidden: tuple[int, ...] = (256, 256)
   manager_hidden: tuple[int, ...] = (64, 64)
   init_log_std: float = -1.0  # worker's initial log std of its Gaussian (action units: [-1, 1])
+  log_std_min: float | None = None  # floor under the worker's log std (its entropy cannot collapse below it); None: off
   worker_mean: str = "linear"  # linear: the Gaussian's mean unbounded (CleanRL) | tanh: kept in [-1, 1]
   manager_reward: str = "task"  # task | blended: what the manager's semi-MDP reward sums
   manager_action: str = "beta"  # beta: alpha in (0, 1) | choice: alpha in {0, 1}, a hard pick of a sub-task
@@ -147,6 +148,10 @@ class TrainConfig:
     if self.obs_clip is not None:
       need("obs_clip", is_number(self.obs_clip) and self.obs_clip > 0, "a number > 0 or null")
     need("obs_std_min", is_number(self.obs_std_min) and self.obs_std_min > 0, "a number > 0")
+    need("init_log_std", is_number(self.init_log_std), "a number")
+    if self.log_std_min is not None:
+      need("log_std_min", is_number(self.log_std_min) and self.log_std_min <= self.init_log_std,
+           f"a number <= init_log_std ({self.init_log_std}) or null")
 
   # --- derived sizes (never written back into the config) -----------------------------------
 

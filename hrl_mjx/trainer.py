@@ -154,7 +154,7 @@ def make_trainer(env: Env, cfg: TrainConfig, shard_minibatches: Callable | None 
     worker = skills.switch_worker(skills.load_skill(cfg.reacher_run), skills.load_skill(cfg.gripper_run))
   else:
     worker = networks.make_worker(obs_size + int(cfg.sees_alpha), env.action_size, cfg.worker_hidden, cfg.init_log_std,
-                                  cfg.worker_mean)
+                                  cfg.worker_mean, cfg.log_std_min)
   manager = networks.make_manager(obs_size, cfg.manager_hidden, cfg.manager_action) if cfg.hierarchical else None
   worker_tx = _optimizer(cfg, cfg.lr)
   manager_tx = _optimizer(cfg, cfg.manager_lr)

@@ -100,6 +100,7 @@ def test_multirun_one_folder_per_job_and_seeds_differ(trained, tmp_path):
                                       ("algo.obs_clip=0", "obs_clip"), ("algo.obs_clip=true", "obs_clip"),
                                       ("algo.obs_std_min=-1", "obs_std_min"), ("algo.obs_std_min=null", "obs_std_min"),
                                       ("algo.worker_mean=sigmoid", "worker_mean"), ("algo.lr_schedule=cosine", "lr_schedule"),
+                                      ("algo.log_std_min=0", "log_std_min"), ("algo.log_std_min=low", "log_std_min"),
                                       ("env.solver=pgs", "env.solver"), ("env.solver_iterations=0", "env.solver_iterations")])
 def test_bad_values_name_the_key(arg, key):
   with pytest.raises(UsageError, match=key):

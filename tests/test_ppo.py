@@ -110,6 +110,34 @@ def test_worker_mean_bound(bound):
   assert peak <= 1.0 if bound == "tanh" else peak > 1.0
 
 
+@pytest.mark.parametrize("sunk, acts_at, entropy_grad", [(-4.0, -1.5, 0.0), (-1.5 - 1e-3, -1.5, 0.0), (-1.0, -1.0, 1.0)])
+def test_log_std_min_floors_the_trainers_worker_and_stops_the_entropy_gradient_below_it(sunk, acts_at, entropy_grad):
+  """algo.log_std_min=-1.5: a worker whose log std parameter sank below the floor acts, and is scored,
+  at the floor, and the entropy bonus no longer pushes on it; above the floor nothing changes."""
+  import jax
+
+  from hrl_mjx.config import TrainConfig
+  from hrl_mjx.trainer import make_trainer
+  from toy_env import CountingEnv
+
+  cfg = dict(tau=5, envs=2, episode_length=20, windows_per_iter=2, num_minibatches=1, mode="flat", worker_hidden=(8,))
+  worker = make_trainer(CountingEnv([0.0, 0.0]), TrainConfig(**cfg, log_std_min=-1.5)).worker
+  unfloored = make_trainer(CountingEnv([0.0, 0.0]), TrainConfig(**cfg)).worker
+  obs = jax.random.normal(jax.random.PRNGKey(1), (1, 3))
+
+  def with_log_std(ls):
+    params = worker.init(jax.random.PRNGKey(0))
+    params["actor"]["params"]["log_std"] = jnp.full_like(params["actor"]["params"]["log_std"], ls)
+    return params
+
+  np.testing.assert_allclose(worker.dist(with_log_std(sunk), obs)[1], acts_at, rtol=1e-6)
+  np.testing.assert_allclose(unfloored.dist(with_log_std(sunk), obs)[1], sunk, rtol=1e-6)
+  draws = jax.vmap(lambda k: worker.sample(k, worker.dist(with_log_std(sunk), obs)))(jax.random.split(jax.random.PRNGKey(2), 4000))
+  np.testing.assert_allclose(np.std(np.asarray(draws)), np.exp(acts_at), rtol=0.06)
+  grad = jax.grad(lambda ls: worker.entropy(worker.dist(with_log_std(ls), obs)).sum())(jnp.float32(sunk))
+  np.testing.assert_allclose(grad, entropy_grad * worker.dist(with_log_std(sunk), obs)[1].size)
+
+
 @pytest.mark.parametrize("schedule", ["constant", "linear"])
 def test_lr_schedule_scales_each_update(schedule):
   """algo.lr_schedule=linear: update k of U (U = iterations * epochs * minibatches) is the constant

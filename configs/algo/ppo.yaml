@@ -19,4 +19,5 @@ normalize_advantage: true # standardise advantages per batch
 worker_hidden: [256, 256] # worker actor and critic hidden layers
 manager_hidden: [64, 64]  # manager actor and critic hidden layers
 init_log_std: -1.0        # worker's initial Gaussian log std, in action units ([-1, 1] spans a joint's range)
+log_std_min: null         # floor under the worker's log std, e.g. -1.5 (std 0.22): its entropy cannot collapse below it; null: off (CleanRL)
 worker_mean: linear       # linear: the worker Gaussian's mean is unbounded (CleanRL) | tanh: kept inside the action box [-1, 1]

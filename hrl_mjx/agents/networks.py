@@ -36,12 +36,16 @@ class MLP(nn.Module):
 class GaussianActor(nn.Module):
   """mean_bound: tanh keeps the mean inside the env's action box [-1, 1]; linear (CleanRL) leaves it
   free, and a mean beyond the box, where the env clips every action alike, can drift without bound
-  (measured: |mean| in the hundreds and approx KL in the thousands when a grasp run collapsed)."""
+  (measured: |mean| in the hundreds and approx KL in the thousands when a grasp run collapsed).
+
+  log_std_min: a floor under each action's log std (as SAC's LOG_STD_MIN, brax's min_std); the
+  parameter may sink below it, but the policy then acts, and is scored, at the floor. None: no floor."""
 
   hidden: Sequence[int]
   action_size: int
   init_log_std: float = -0.5
   mean_bound: str = "linear"
+  log_std_min: float | None = None
 
   @nn.compact
   def __call__(self, obs):
@@ -49,6 +53,8 @@ class GaussianActor(nn.Module):
     if self.mean_bound == "tanh":
       mean = jnp.tanh(mean)
     log_std = self.param("log_std", nn.initializers.constant(self.init_log_std), (self.action_size,))
+    if self.log_std_min is not None:
+      log_std = jnp.maximum(log_std, self.log_std_min)
     return mean, jnp.broadcast_to(log_std, mean.shape)
 
 
@@ -158,9 +164,9 @@ def _level(actor: nn.Module, critic: nn.Module, obs_size: int, **fns) -> Level:
 
 
 def make_worker(obs_size: int, action_size: int, hidden: Sequence[int], init_log_std: float = -0.5,
-                mean_bound: str = "linear") -> Level:
+                mean_bound: str = "linear", log_std_min: float | None = None) -> Level:
   return _level(
-      GaussianActor(tuple(hidden), action_size, init_log_std, mean_bound), Critic(tuple(hidden)), obs_size,
+      GaussianActor(tuple(hidden), action_size, init_log_std, mean_bound, log_std_min), Critic(tuple(hidden)), obs_size,
       sample=lambda key, d: gaussian_sample(key, *d),
       mode=lambda d: d[0],
       log_prob=lambda x, d: gaussian_log_prob(x, *d),
