@@ -23,6 +23,9 @@
 #   gripped in every episode and never lifted: its claw had never been in the air with the box, and
 #   opened there (sessions 20-25). With both, 7 of 8 runs passed 90 % (benchmarks/RESULTS.md, sessions 26, 27;
 #   seed 1 in plain CPU float32 still grips and never lifts, as flat PPO's seed 1 does).
+# - a floor under the worker's log std (algo.log_std_min=-1.2, std 0.30, sessions 28, 29): seed 1's
+#   claw noise had collapsed (log std -3.4) while it gripped, so it never tried to hold in the air; with
+#   the floor CPU float32 seeds 0-3 lifted in 95.8 / 96.0 / 95.4 / 99.7 % of 1,024 episodes.
 mode: hierarchical
 tau: 10
 envs: 256                  # 256 x 8 minibatches (session 20, before held starts and ent_coef): on an H100 100 / 95.4 / 0 % (seeds 0-2) in 143 s for all three with compile; 1,024 x 4 for 12M steps gave 99.1 / 52.9 / 0 % (sessions 9, 11); 4,096 x 16 never lifted in 50M
@@ -54,3 +57,4 @@ algo:
   worker_mean: tanh
   lr_schedule: linear
   ent_coef: 0.01            # 10x the default: the worker's claw noise stays wide enough to try holding in the air
+  log_std_min: -1.2         # floor under the worker's log std (std 0.30): in CPU float32 seed 1 had collapsed to std 0.03 gripping and never lifted; with it seeds 0-3 lift (sessions 28, 29); null: the session-26 preset
