@@ -10,14 +10,14 @@ import subprocess
 import sys
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-TINY = ["tau=10", "envs=32", "env.episode_length=50", "algo.windows_per_iter=5", "lr=1e-3", "manager_lr=1e-3",
+TINY = ["tau=10", "envs=32", "env.episode_length=50", "algo.windows_per_iter=5", "lr=5e-4", "manager_lr=1e-3",
         "algo.worker_hidden=[64,64]", "algo.manager_hidden=[16]", "checkpoint_every=5"]
 ITERS = 40  # iterations of the shared trained run
-# The shared trained run's worker rate, on top of TINY (the same compiled program). At TINY's 1e-3 the run
-# is fragile: on an AMD EPYC (CI's CPU) seed 0 reached (0.27 -> 0.21 m) and then collapsed (PPO clip
-# fraction 0.35, return 7 -> 1) and ended further away (0.50 m) than the random policy; on an Intel CPU
-# it passed. At 5e-4 six seeds on the EPYC ended at 0.68-0.76 of the random policy's distance.
-TRAINED = ["lr=5e-4"]
+# TINY's worker rate is 5e-4. At 1e-3 the shared run was fragile: on an AMD EPYC (CI's CPU) seed 0 reached
+# (0.27 -> 0.21 m) and then collapsed (PPO clip fraction 0.35, return 7 -> 1) and ended further away
+# (0.50 m) than the random policy; on an Intel CPU it passed. At 5e-4 six seeds on the EPYC ended at
+# 0.68-0.76 of the random policy's distance. Every TINY run uses the same rate, so runs of one seed
+# agree row for row (test_reliability) and the notebooks' TINY is this one.
 STEPS_PER_ITER = 32 * 5 * 10
 
 

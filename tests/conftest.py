@@ -39,8 +39,8 @@ def batch_step(env):
 @pytest.fixture(scope="session")
 def trained(tmp_path_factory):
   """A tiny CLI training run shared by the CLI and reliability tests (read-only for them, but test_resume_continues_from_latest adds 2 iterations)."""
-  from cli_utils import ITERS, TRAINED, train
+  from cli_utils import ITERS, train
 
   run_dir = str(tmp_path_factory.mktemp("cli") / "run")
-  train(run_dir, ITERS, *TRAINED)
+  train(run_dir, ITERS)
   return run_dir

@@ -307,7 +307,9 @@ def test_tf32_probe_plays_a_run_under_both_physics_and_its_float32_half_is_evalu
   keys = ("episode_return", "reached_rate", "grasped_rate", "lifted_rate", "success_rate")
   assert row["step"] == s["step"] == int(latest) and row["episodes"] == 4
   assert {k: row[f"{k}_f32"] for k in keys} == {k: s[k] for k in keys}
-  assert abs(row["episode_return_tf32"] - row["episode_return_f32"]) > 1e-4 * abs(row["episode_return_f32"]), row
+  # Any difference: with the emulation a no-op the two halves are the same program on the same episodes, bit
+  # for bit. Its size depends on the policy (8e-5 of the return for TINY's run on an AMD EPYC, session 31).
+  assert row["episode_return_tf32"] != row["episode_return_f32"], row
   with pytest.raises(SystemExit, match="error: run_dir=.* is invalid"):
     tf32_probe.main(["--runs", str(tmp_path / "missing"), "--out", str(tmp_path / "x.json")])
   assert not (tmp_path / "x.json").exists()

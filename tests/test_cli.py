@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from omegaconf import OmegaConf
 
-from cli_utils import ITERS, STEPS_PER_ITER, TINY, TRAINED, cli, read_csv, train
+from cli_utils import ITERS, STEPS_PER_ITER, TINY, cli, read_csv, train
 from hrl_mjx.train import UsageError, build_configs, compose
 
 
@@ -86,7 +86,7 @@ def test_resume_continues_from_latest(trained):
 def test_multirun_one_folder_per_job_and_seeds_differ(trained, tmp_path):
   """`-m` sweeps a key into RUN_DIR/<job>; seed 0 reproduces the trained run, seed 1 does not."""
   sweep = tmp_path / "sweep"
-  cli("hrl_mjx.train", "-m", "seed=0,1", *TINY, *TRAINED, f"total_steps={STEPS_PER_ITER}", f"run_dir={sweep}")
+  cli("hrl_mjx.train", "-m", "seed=0,1", *TINY, f"total_steps={STEPS_PER_ITER}", f"run_dir={sweep}")
   seeds = {OmegaConf.load(sweep / d / "config.yaml").seed: sweep / d for d in os.listdir(sweep) if (sweep / d).is_dir()}
   assert sorted(seeds) == [0, 1]
   first = {k: v for k, v in read_csv(os.path.join(trained, "metrics.csv"))[0].items() if k not in ("sps", "wall_s")}
