@@ -12,9 +12,23 @@ import jax
 RESULTS_DIR = os.path.join(os.path.dirname(__file__), "results")
 
 
+def cpu_model() -> str:
+  """The CPU's model name from /proc/cpuinfo (Linux), else ''. One seed's CPU training can differ between
+  CPU models (RESULTS, session 30: the tests' tiny run on an Intel CPU and on an AMD EPYC), so a CPU
+  figure names its model."""
+  try:
+    with open("/proc/cpuinfo") as f:
+      return next((line.split(":", 1)[1].strip() for line in f if line.startswith("model name")), "")
+  except OSError:
+    return ""
+
+
 def device_name() -> str:
   dev = jax.devices()[0]
-  return dev.device_kind if dev.platform != "cpu" else f"CPU ({platform.processor() or platform.machine()}, {os.cpu_count()} cores)"
+  if dev.platform != "cpu":
+    return dev.device_kind
+  parts = [cpu_model(), platform.processor() or platform.machine(), f"{os.cpu_count()} cores"]
+  return f"CPU ({', '.join(p for p in parts if p)})"
 
 
 def commit() -> str:

@@ -1,7 +1,8 @@
 """`python -m hrl_mjx.evaluate run_dir=RUN_DIR episodes=N`: deterministic episodes from a checkpoint.
 
 Prints reach, grasp and lift success rates and writes RUN_DIR/eval/alpha_trace.csv
-(episode,t,alpha: one row per env step) and RUN_DIR/eval/summary.json. `sample=true` draws the
+(episode,t,alpha: one row per env step), RUN_DIR/eval/alpha_mean.csv (t,alpha_mean,alpha_sd: over all the
+episodes, one row per step) and RUN_DIR/eval/summary.json. `sample=true` draws the
 actions from the policies instead of taking their means (as training does); `checkpoint=best` evaluates
 the best checkpoint. Each kind has its own folder: eval/, eval_sampled/, eval_best/, eval_best_sampled/.
 """
@@ -119,7 +120,8 @@ def eval_folder(checkpoint: str = "latest", sample: bool = False) -> str:
 
 
 def write_eval(run_dir: str, summary: dict, alpha, folder: str = "eval") -> None:
-  """RUN_DIR/<folder>/summary.json and alpha_trace.csv (episode,t,alpha) from alpha [T, episodes]."""
+  """RUN_DIR/<folder>/summary.json, alpha_trace.csv (episode,t,alpha) and alpha_mean.csv (t,alpha_mean,alpha_sd:
+  mean and sd over the episodes at each step) from alpha [T, episodes]."""
   import numpy as np
 
   out = os.path.join(run_dir, folder)
@@ -128,6 +130,8 @@ def write_eval(run_dir: str, summary: dict, alpha, folder: str = "eval") -> None
   ep, t = np.meshgrid(np.arange(episodes), np.arange(steps), indexing="ij")
   np.savetxt(os.path.join(out, "alpha_trace.csv"), np.stack([ep.ravel(), t.ravel(), alpha.T.ravel()], 1),
              fmt=["%d", "%d", "%.6f"], delimiter=",", header="episode,t,alpha", comments="")
+  np.savetxt(os.path.join(out, "alpha_mean.csv"), np.stack([np.arange(steps), alpha.mean(1), alpha.std(1)], 1),
+             fmt=["%d", "%.6f", "%.6f"], delimiter=",", header="t,alpha_mean,alpha_sd", comments="")
   with open(os.path.join(out, "summary.json"), "w") as f:
     json.dump(summary, f, indent=1)
 
@@ -171,7 +175,7 @@ def main(cfg: DictConfig) -> None:
   print(f"  reached {s['reached_rate']:.1%}  grasped {s['grasped_rate']:.1%}  lifted {s['lifted_rate']:.1%}"
         f"  success (held at the end) {s['success_rate']:.1%}")
   print(f"  episode return {s['episode_return']:.2f}  alpha start {s['alpha_start']:.2f} end {s['alpha_end']:.2f}")
-  print(f"wrote {os.path.join(s['run_dir'], eval_folder(s['checkpoint'], s['sampled']), 'alpha_trace.csv')} and summary.json")
+  print(f"wrote alpha_trace.csv, alpha_mean.csv and summary.json in {os.path.join(s['run_dir'], eval_folder(s['checkpoint'], s['sampled']))}")
 
 
 if __name__ == "__main__":

@@ -1,5 +1,5 @@
 """Plots of run folders, one PNG each: total reward over training, alpha over training, alpha in the
-last evaluation episode; and a table of final figures for comparing settings.
+last evaluation episode and its mean over all the evaluation episodes; and a table of final figures for comparing settings.
 
     python -m hrl_mjx.plots RUN_DIR [RUN_DIR ...] --out DIR
 
@@ -71,6 +71,20 @@ def read_alpha_trace(run_dir, episode: int | None = None) -> tuple[np.ndarray, n
     raise ValueError(f"{run_dir}: eval/alpha_trace.csv has no episode {episode}")
   t, alpha = np.array(picked).T
   return t.astype(int), alpha
+
+
+def read_alpha_mean(run_dir) -> tuple[np.ndarray, np.ndarray, np.ndarray, int | None]:
+  """(t, mean, sd, episodes) of alpha over RUN_DIR's evaluation episodes at each step: eval/alpha_mean.csv
+  where hrl_mjx.evaluate wrote one (episodes None: that file does not say), else the mean over the episodes
+  that eval/alpha_trace.csv keeps."""
+  path = os.path.join(run_dir, "eval", "alpha_mean.csv")
+  if os.path.isfile(path):
+    t, mean, sd = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2).T
+    return t.astype(int), mean, sd, None
+  a = np.loadtxt(os.path.join(run_dir, "eval", "alpha_trace.csv"), delimiter=",", skiprows=1, ndmin=2)
+  episodes = len(np.unique(a[:, 0]))  # every episode has the same steps: sort by (episode, t), one row each
+  alpha = a[np.lexsort((a[:, 1], a[:, 0])), 2].reshape(episodes, -1)
+  return np.arange(alpha.shape[1]), alpha.mean(0), alpha.std(0), episodes
 
 
 def expand_runs(paths) -> list[str]:
@@ -231,9 +245,9 @@ def _seed(run: str) -> str:
   return str(seed) if seed is not None else os.path.basename(os.path.normpath(run))
 
 
-def plot_alpha_eval(runs: Runs, out=None, episode: int | None = None, ax=None,
-                    title: str = "alpha in the last evaluation episode") -> Figure:
-  """alpha over the steps of one evaluation episode (eval/alpha_trace.csv), one line per run that has one."""
+def _eval_lines(runs: Runs, out, ax, title: str, draw) -> Figure:
+  """A figure of alpha over the steps of evaluation episodes: draw(ax, run, label) for each run that has
+  eval/alpha_trace.csv, labelled by setting and, within a setting of several, by seed."""
   fig, ax = _axes(ax, title, "env step t", "alpha")
   groups = _groups(runs)
   drawn = 0
@@ -241,13 +255,33 @@ def plot_alpha_eval(runs: Runs, out=None, episode: int | None = None, ax=None,
     members = [r for r in members if os.path.isfile(os.path.join(r, "eval", "alpha_trace.csv"))]
     names = [f"seed {_seed(r)}" for r in members] if len(members) > 1 else [""] * len(members)
     for run, name in zip(members, names):
-      t, alpha = read_alpha_trace(run, episode)
-      ax.step(t, alpha, where="post", label=" ".join(s for s in (label, name) if s) or None)
+      draw(ax, run, " ".join(s for s in (label, name) if s) or None)
       drawn += 1
   if not drawn:
     raise FileNotFoundError("no run has eval/alpha_trace.csv: run `python -m hrl_mjx.evaluate run_dir=RUN_DIR` first")
   ax.set_ylim(-0.02, 1.02)
   return _finish(fig, ax, out, legend=drawn > 1 or any(groups))
+
+
+def plot_alpha_eval(runs: Runs, out=None, episode: int | None = None, ax=None,
+                    title: str = "alpha in the last evaluation episode") -> Figure:
+  """alpha over the steps of one evaluation episode (eval/alpha_trace.csv), one line per run that has one."""
+  def draw(ax, run, label):
+    ax.step(*read_alpha_trace(run, episode), where="post", label=label)
+  return _eval_lines(runs, out, ax, title, draw)
+
+
+def plot_alpha_eval_mean(runs: Runs, out=None, ax=None,
+                         title: str = "alpha over the evaluation episodes (mean +- sd)") -> Figure:
+  """Mean alpha at each step over a run's evaluation episodes (read_alpha_mean), with a +- sd band clipped to
+  [0, 1], one line per run that has eval/alpha_trace.csv: unlike plot_alpha_eval's one episode, it says what
+  the manager does across fresh object positions."""
+  def draw(ax, run, label):
+    t, mean, sd, _ = read_alpha_mean(run)
+    line, = ax.step(t, mean, where="post", label=label)
+    ax.fill_between(t, np.clip(mean - sd, 0, 1), np.clip(mean + sd, 0, 1), step="post", alpha=0.15,
+                    color=line.get_color(), linewidth=0)
+  return _eval_lines(runs, out, ax, title, draw)
 
 
 def summary_table(runs: Runs, last_frac: float = 0.25) -> list[dict]:
@@ -320,6 +354,8 @@ def main(argv: list[str] | None = None) -> int:
   if any(os.path.isfile(os.path.join(r, "eval", "alpha_trace.csv")) for r in runs):
     written.append(os.path.join(out, "alpha_eval.png"))
     plot_alpha_eval(groups, written[-1])
+    written.append(os.path.join(out, "alpha_eval_mean.png"))
+    plot_alpha_eval_mean(groups, written[-1])
   print(format_table(summary_table(groups)))
   print("wrote " + ", ".join(written))
   return 0

@@ -40,6 +40,10 @@ def test_evaluate_writes_alpha_trace_and_summary(trained):
   alpha = np.array([float(r["alpha"]) for r in rows]).reshape(3, 50)
   assert np.all((alpha > 0) & (alpha < 1))
   np.testing.assert_array_equal(alpha[:, :10], alpha[:, :1].repeat(10, 1))  # tau = 10 windows
+  mean = np.loadtxt(os.path.join(trained, "eval", "alpha_mean.csv"), delimiter=",", skiprows=1)
+  assert open(os.path.join(trained, "eval", "alpha_mean.csv")).readline().strip() == "t,alpha_mean,alpha_sd"
+  np.testing.assert_array_equal(mean[:, 0], np.arange(50))  # over the episodes, not over the steps
+  np.testing.assert_allclose(mean[:, 1:], np.stack([alpha.mean(0), alpha.std(0)], 1), atol=2e-6)
   summary = json.load(open(os.path.join(trained, "eval", "summary.json")))
   assert summary["episodes"] == 3 and 0 <= summary["success_rate"] <= 1 and summary["step"] == ITERS
   assert summary["near_start"] == 0.0  # the paper's home starts

@@ -92,6 +92,32 @@ def test_plot_alpha_eval_shows_the_last_episode(seeds, tmp_path):
     plots.plot_alpha_eval(b)
 
 
+def test_plot_alpha_eval_mean_is_over_all_episodes_with_an_sd_band(seeds, tmp_path):
+  """Without eval/alpha_mean.csv the mean is over the trace's episodes, step by step; with it (as
+  hrl_mjx.evaluate writes it, over episodes the trimmed trace no longer keeps) that file wins."""
+  _, a, b = seeds
+  t, mean, sd, n = plots.read_alpha_mean(a)
+  np.testing.assert_array_equal(t, [0, 1, 2, 3])
+  np.testing.assert_allclose(mean, [0.5, 0.5, 0.15, 0.15])
+  np.testing.assert_allclose(sd, [0.4, 0.4, 0.05, 0.05])
+  assert n == 2
+  ax = plots.plot_alpha_eval_mean([a, b], tmp_path / "mean.png").axes[0]  # b has no trace: skipped
+  assert len(ax.lines) == 1 and len(ax.collections) == 1
+  np.testing.assert_allclose(ax.lines[0].get_ydata(), mean)
+  band = ax.collections[0].get_paths()[0].vertices[:, 1]
+  assert band.min() == pytest.approx(0.1) and band.max() == pytest.approx(0.9)
+  with open(os.path.join(a, "eval", "alpha_mean.csv"), "w") as f:
+    f.write("t,alpha_mean,alpha_sd\n0,0.7,0.5\n1,0.3,0.0\n")
+  t, mean, sd, n = plots.read_alpha_mean(a)
+  np.testing.assert_allclose(mean, [0.7, 0.3])
+  np.testing.assert_allclose(sd, [0.5, 0.0])
+  assert n is None
+  band = plots.plot_alpha_eval_mean(a).axes[0].collections[0].get_paths()[0].vertices[:, 1]
+  assert band.max() == pytest.approx(1.0) and band.min() == pytest.approx(0.2)  # 0.7 +- 0.5 clipped to [0, 1]
+  with pytest.raises(FileNotFoundError, match="hrl_mjx.evaluate"):
+    plots.plot_alpha_eval_mean(b)
+
+
 def test_a_figure_of_many_lines_gives_each_its_own_colour():
   from hrl_mjx.plots import _axes
 
@@ -143,13 +169,13 @@ def test_summary_table(seeds):
   assert table.splitlines()[0].startswith("| setting | runs") and len(table.splitlines()) == 4
 
 
-def test_cli_writes_three_pngs(seeds, tmp_path):
+def test_cli_writes_four_pngs(seeds, tmp_path):
   folder, _, _ = seeds
   out = tmp_path / "figs"
   proc = subprocess.run([sys.executable, "-m", "hrl_mjx.plots", folder, "--out", str(out), "--band", "std"],
                         cwd=ROOT, capture_output=True, text=True, timeout=120)
   assert proc.returncode == 0, proc.stderr
-  assert sorted(os.listdir(out)) == ["alpha_eval.png", "alpha_training.png", "return.png"]
+  assert sorted(os.listdir(out)) == ["alpha_eval.png", "alpha_eval_mean.png", "alpha_training.png", "return.png"]
   assert "| setting |" in proc.stdout
 
 
