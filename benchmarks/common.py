@@ -13,14 +13,21 @@ RESULTS_DIR = os.path.join(os.path.dirname(__file__), "results")
 
 
 def cpu_model() -> str:
-  """The CPU's model name from /proc/cpuinfo (Linux), else ''. One seed's CPU training can differ between
-  CPU models (RESULTS, session 30: the tests' tiny run on an Intel CPU and on an AMD EPYC), so a CPU
-  figure names its model."""
+  """The CPU's model name, family/model numbers and widest vector ISA from /proc/cpuinfo (Linux), else ''.
+
+  One seed's CPU training can differ between CPUs (RESULTS, session 30: the tests' tiny run on an Intel CPU
+  and on an AMD EPYC), and a masked name ("AMD EPYC") hides the generation, whose vector width XLA compiles
+  for; so a CPU figure names all three."""
   try:
     with open("/proc/cpuinfo") as f:
-      return next((line.split(":", 1)[1].strip() for line in f if line.startswith("model name")), "")
+      info = dict(line.split(":", 1) for line in f.read().split("\n\n")[0].splitlines() if ":" in line)
   except OSError:
     return ""
+  info = {k.strip(): v.strip() for k, v in info.items()}
+  flags = info.get("flags", "").split()
+  isa = next((f for f in ("avx512f", "avx2", "avx") if f in flags), "")
+  family = f"family {info['cpu family']} model {info['model']}" if "cpu family" in info and "model" in info else ""
+  return ", ".join(p for p in (info.get("model name", ""), family, isa) if p)
 
 
 def device_name() -> str:
