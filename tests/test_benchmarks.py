@@ -340,3 +340,18 @@ def test_tf32_probe_train_resumes_a_stopped_run_with_its_saved_config(trained, t
   assert cfg.run_dir == run == row["run_dir"] and cfg.resume == run
   assert cfg.total_steps == (ITERS + 5) * STEPS_PER_ITER != saved.total_steps
   assert cfg.env == saved.env and cfg.envs == saved.envs and cfg.tau == saved.tau
+
+
+def test_cpu_model_names_the_first_processor_its_family_and_vector_isa(tmp_path):
+  """A masked model name ("AMD EPYC") is not enough to say which CPU trained a run: the family, model and
+  widest vector ISA are added; the first processor's block only; no cpuinfo gives ''."""
+  from benchmarks import common
+
+  info = tmp_path / "cpuinfo"
+  info.write_text("processor\t: 0\ncpu family\t: 26\nmodel\t\t: 2\nmodel name\t: AMD EPYC\n"
+                  "flags\t\t: fpu sse2 avx avx2 avx512f\n\n"
+                  "processor\t: 1\ncpu family\t: 25\nmodel\t\t: 1\nmodel name\t: Other\nflags\t\t: avx\n")
+  assert common.cpu_model(str(info)) == "AMD EPYC, family 26 model 2, avx512f"
+  info.write_text("processor\t: 0\nmodel name\t: Intel(R) Xeon(R)\nflags\t\t: fpu avx avx2\n")
+  assert common.cpu_model(str(info)) == "Intel(R) Xeon(R), avx2"
+  assert common.cpu_model(str(tmp_path / "missing")) == ""
