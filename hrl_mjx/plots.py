@@ -1,5 +1,6 @@
 """Plots of run folders, one PNG each: total reward over training, alpha over training, alpha in the
-last evaluation episode and its mean over all the evaluation episodes; and a table of final figures for comparing settings.
+last evaluation episode and its mean over all the evaluation episodes; and a table of final figures for
+comparing settings.
 
     python -m hrl_mjx.plots RUN_DIR [RUN_DIR ...] --out DIR
 
@@ -73,18 +74,17 @@ def read_alpha_trace(run_dir, episode: int | None = None) -> tuple[np.ndarray, n
   return t.astype(int), alpha
 
 
-def read_alpha_mean(run_dir) -> tuple[np.ndarray, np.ndarray, np.ndarray, int | None]:
-  """(t, mean, sd, episodes) of alpha over RUN_DIR's evaluation episodes at each step: eval/alpha_mean.csv
-  where hrl_mjx.evaluate wrote one (episodes None: that file does not say), else the mean over the episodes
-  that eval/alpha_trace.csv keeps."""
+def read_alpha_mean(run_dir) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+  """(t, mean, sd) of alpha over RUN_DIR's evaluation episodes at each step: eval/alpha_mean.csv where
+  hrl_mjx.evaluate wrote one, else the mean over the episodes that eval/alpha_trace.csv keeps."""
   path = os.path.join(run_dir, "eval", "alpha_mean.csv")
   if os.path.isfile(path):
     t, mean, sd = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2).T
-    return t.astype(int), mean, sd, None
+    return t.astype(int), mean, sd
   a = np.loadtxt(os.path.join(run_dir, "eval", "alpha_trace.csv"), delimiter=",", skiprows=1, ndmin=2)
   episodes = len(np.unique(a[:, 0]))  # every episode has the same steps: sort by (episode, t), one row each
   alpha = a[np.lexsort((a[:, 1], a[:, 0])), 2].reshape(episodes, -1)
-  return np.arange(alpha.shape[1]), alpha.mean(0), alpha.std(0), episodes
+  return np.arange(alpha.shape[1]), alpha.mean(0), alpha.std(0)
 
 
 def expand_runs(paths) -> list[str]:
@@ -277,7 +277,7 @@ def plot_alpha_eval_mean(runs: Runs, out=None, ax=None,
   [0, 1], one line per run that has eval/alpha_trace.csv: unlike plot_alpha_eval's one episode, it says what
   the manager does across fresh object positions."""
   def draw(ax, run, label):
-    t, mean, sd, _ = read_alpha_mean(run)
+    t, mean, sd = read_alpha_mean(run)
     line, = ax.step(t, mean, where="post", label=label)
     ax.fill_between(t, np.clip(mean - sd, 0, 1), np.clip(mean + sd, 0, 1), step="post", alpha=0.15,
                     color=line.get_color(), linewidth=0)

@@ -96,11 +96,10 @@ def test_plot_alpha_eval_mean_is_over_all_episodes_with_an_sd_band(seeds, tmp_pa
   """Without eval/alpha_mean.csv the mean is over the trace's episodes, step by step; with it (as
   hrl_mjx.evaluate writes it, over episodes the trimmed trace no longer keeps) that file wins."""
   _, a, b = seeds
-  t, mean, sd, n = plots.read_alpha_mean(a)
+  t, mean, sd = plots.read_alpha_mean(a)
   np.testing.assert_array_equal(t, [0, 1, 2, 3])
   np.testing.assert_allclose(mean, [0.5, 0.5, 0.15, 0.15])
   np.testing.assert_allclose(sd, [0.4, 0.4, 0.05, 0.05])
-  assert n == 2
   ax = plots.plot_alpha_eval_mean([a, b], tmp_path / "mean.png").axes[0]  # b has no trace: skipped
   assert len(ax.lines) == 1 and len(ax.collections) == 1
   np.testing.assert_allclose(ax.lines[0].get_ydata(), mean)
@@ -108,10 +107,10 @@ def test_plot_alpha_eval_mean_is_over_all_episodes_with_an_sd_band(seeds, tmp_pa
   assert band.min() == pytest.approx(0.1) and band.max() == pytest.approx(0.9)
   with open(os.path.join(a, "eval", "alpha_mean.csv"), "w") as f:
     f.write("t,alpha_mean,alpha_sd\n0,0.7,0.5\n1,0.3,0.0\n")
-  t, mean, sd, n = plots.read_alpha_mean(a)
+  t, mean, sd = plots.read_alpha_mean(a)
+  np.testing.assert_array_equal(t, [0, 1])
   np.testing.assert_allclose(mean, [0.7, 0.3])
   np.testing.assert_allclose(sd, [0.5, 0.0])
-  assert n is None
   band = plots.plot_alpha_eval_mean(a).axes[0].collections[0].get_paths()[0].vertices[:, 1]
   assert band.max() == pytest.approx(1.0) and band.min() == pytest.approx(0.2)  # 0.7 +- 0.5 clipped to [0, 1]
   with pytest.raises(FileNotFoundError, match="hrl_mjx.evaluate"):
