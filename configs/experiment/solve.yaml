@@ -25,7 +25,7 @@
 #   seed 1 in plain CPU float32 still grips and never lifts, as flat PPO's seed 1 does).
 # - a floor under the worker's log std (algo.log_std_min=-1.2, std 0.30, sessions 28, 29): seed 1's
 #   claw noise had collapsed (log std -3.4) while it gripped, so it never tried to hold in the air; with
-#   the floor CPU float32 seeds 0-3 lifted in 95.8 / 96.0 / 95.4 / 99.7 % of 1,024 episodes.
+#   the floor CPU float32 seeds 0-5 lifted in 95.8 / 96.0 / 99.1 / 99.1 / 99.9 / 99.2 % of 1,024 episodes (sessions 28-33).
 mode: hierarchical
 tau: 10
 envs: 256                  # 256 x 8 minibatches (session 20, before held starts and ent_coef): on an H100 100 / 95.4 / 0 % (seeds 0-2) in 143 s for all three with compile; 1,024 x 4 for 12M steps gave 99.1 / 52.9 / 0 % (sessions 9, 11); 4,096 x 16 never lifted in 50M
