@@ -20,10 +20,10 @@ def cpu_model(path: str = "/proc/cpuinfo") -> str:
   for; so a CPU figure names all three."""
   try:
     with open(path) as f:
-      info = dict(line.split(":", 1) for line in f.read().split("\n\n")[0].splitlines() if ":" in line)
+      first = f.read().split("\n\n")[0]  # the first processor's block
   except OSError:
     return ""
-  info = {k.strip(): v.strip() for k, v in info.items()}
+  info = {k.strip(): v.strip() for k, v in (line.split(":", 1) for line in first.splitlines() if ":" in line)}
   flags = info.get("flags", "").split()
   isa = next((f for f in ("avx512f", "avx2", "avx") if f in flags), "")
   family = f"family {info['cpu family']} model {info['model']}" if "cpu family" in info and "model" in info else ""
