@@ -4,6 +4,8 @@
     python benchmarks/tau_sweep.py --seeds 4                      # the paper's budget: 2M steps, 500-step episodes
     python benchmarks/tau_sweep.py --seeds 4 --steps 20000000     # the long budget
     python3 benchmarks/tau_sweep.py --seeds 3 --parallel 4        # GPU: four cells at once share the card
+    python benchmarks/tau_sweep.py --seeds 3 --rollout 80 --no-baselines   # the fair tau comparison: 80-step rollouts at every tau
+    python3 benchmarks/tau_sweep.py --steps 20000000 --chunk-steps 2000000 --out O   # run again to continue a cut sweep
     python benchmarks/tau_sweep.py --summarize A B --out C        # one table over the seeds in sweeps A and B
 
 Cells: experiment 1 (plain alpha) and experiment 2 (biased alpha, b = 0.5, N = 100) at every tau, and
@@ -72,12 +74,114 @@ def write_metrics_csv(path: str, metrics: dict, per_iter: int) -> int:
   return len(episodes)
 
 
-def run_cell(name: str, overrides: list[str], seeds: int, eval_episodes: int, out: str, first_seed: int = 0) -> dict:
+def chunk_sizes(total: int, chunk: int | None) -> list[int]:
+  """Iterations per chunk of a run of `total` iterations cut into chunks of at most `chunk` (None: one).
+  Where `chunk` does not divide `total`, the largest divisor of `total` down to chunk / 2 is taken, so
+  that one compiled program serves every chunk; failing that, the last chunk is shorter."""
+  if chunk is None or chunk >= total:
+    return [total]
+  even = next((c for c in range(chunk, (chunk + 1) // 2 - 1, -1) if total % c == 0), None)
+  if even:
+    return [even] * (total // even)
+  return [chunk] * (total // chunk) + [total % chunk]
+
+
+def train_in_chunks(trainer, states, chunk: int | None = None, partial: str | None = None, on_iteration=None,
+                    on_compiled=None):
+  """Train vmapped `states` to trainer.cfg.num_iterations in scans of at most `chunk` iterations.
+
+  With `partial` (a folder), the states after each chunk and the metrics so far are kept there
+  (an orbax checkpoint and metrics.npz), and a later call with the same folder continues from the last
+  chunk kept: a run cut by a time limit loses at most one chunk. Returns (states, metrics {key: [seeds,
+  iterations]}, compile_s, train_s, the iteration it started from). on_compiled(start iteration) is
+  called once the first program is compiled, before the first chunk trains (a shorter last chunk is
+  compiled when it comes)."""
+  import jax
+  import numpy as np
+
+  from hrl_mjx.checkpoint import Checkpointer
+
+  total = trainer.cfg.num_iterations
+  ckpt = Checkpointer(partial) if partial else None
+  parts, done = [], 0
+  if ckpt is not None and ckpt.latest_step() is not None:
+    states, done = ckpt.restore(states)
+    with np.load(os.path.join(partial, "metrics.npz")) as z:  # written before the checkpoint: it may hold more
+      parts = [{k: z[k][:, :done] for k in z.files}]
+  first, sizes = done, chunk_sizes(total, chunk)
+  ends = [int(e) for e in np.cumsum(sizes)]
+  # From a chunk's end, the rest of the same sizes; from elsewhere (kept at another chunk size), what is left.
+  todo = sizes[ends.index(done) + 1:] if done in ends else chunk_sizes(total - done, chunk)
+  programs, compile_s, train_s = {}, 0.0, 0.0
+
+  def program(n):  # compiled ahead of time when first needed, timed apart from training
+    nonlocal compile_s
+    if n not in programs:
+      start = time.perf_counter()
+      programs[n] = jax.jit(jax.vmap(functools.partial(trainer.train_from, on_iteration=on_iteration, iterations=n))
+                            ).lower(states).compile()
+      compile_s += time.perf_counter() - start
+      if on_compiled is not None and len(programs) == 1:
+        on_compiled(done)
+    return programs[n]
+
+  try:
+    for n in todo:
+      train = program(n)
+      start = time.perf_counter()
+      states, metrics = jax.block_until_ready(train(states))
+      train_s += time.perf_counter() - start
+      parts.append(jax.device_get(metrics))
+      done += n
+      if ckpt is not None:  # also the last: a run cut while it is evaluated is not trained again
+        kept = {k: np.concatenate([p[k] for p in parts], axis=1) for k in parts[0]}
+        tmp = os.path.join(partial, "metrics.tmp.npz")
+        np.savez(tmp, **kept)
+        os.replace(tmp, os.path.join(partial, "metrics.npz"))
+        ckpt.save(done, states)
+  finally:
+    if ckpt is not None:
+      ckpt.close()
+  metrics = {k: np.concatenate([np.asarray(p[k]) for p in parts], axis=1) for k in parts[0]}
+  return states, metrics, compile_s, train_s, first
+
+
+def cell_settings(out: str, name: str, settings: dict):
+  """What OUT/<name> holds for a cell with these settings (overrides, seeds, eval episodes): None
+  (nothing: settings.json is written now), "partial" (the same cell, cut before its end: continue it)
+  or its finished row (cell.json). Exits with one line where the folder holds another cell's work, so
+  that a re-run of a sweep continues it and never overwrites it."""
+  folder = os.path.join(out, name)
+  path = os.path.join(folder, "settings.json")
+  if not os.path.exists(path):
+    if os.path.isdir(folder) and os.listdir(folder):
+      sys.exit(f"error: {folder} holds a cell written without settings.json (an earlier version): pass another --out")
+    os.makedirs(folder, exist_ok=True)
+    with open(path, "w") as f:
+      json.dump(settings, f, indent=1)
+    return None
+  with open(path) as f:
+    saved = json.load(f)
+  if saved != settings:
+    key = next(k for k in sorted(set(saved) | set(settings)) if saved.get(k) != settings.get(k))
+    sys.exit(f"error: {folder} holds cell {name} with {key}={saved.get(key)!r}, not {settings.get(key)!r}: "
+             f"pass the same settings to continue it, or another --out")
+  if os.path.exists(os.path.join(folder, "cell.json")):
+    with open(os.path.join(folder, "cell.json")) as f:
+      return json.load(f)
+  return "partial"
+
+
+def run_cell(name: str, overrides: list[str], seeds: int, eval_episodes: int, out: str, first_seed: int = 0,
+             chunk_steps: int | None = None) -> dict:
   """Train seeds first_seed .. first_seed + seeds - 1 of one setting in one vmapped computation, evaluate
-  each, write run folders."""
+  each, write run folders. With `chunk_steps` (env steps per seed) the training runs in chunks kept in
+  OUT/<name>/partial (train_in_chunks), which a later call continues; it is removed once the cell is written."""
   import jax
   import numpy as np
   from omegaconf import OmegaConf
+
+  import shutil
 
   from hrl_mjx.checkpoint import Checkpointer
   from hrl_mjx.envs import GraspEnv
@@ -110,13 +214,13 @@ def run_cell(name: str, overrides: list[str], seeds: int, eval_episodes: int, ou
   def tick(i):  # once per iteration of all seeds (i is not batched)
     bar.update(per_iter * seeds)
 
-  start = time.perf_counter()
-  train = jax.jit(jax.vmap(functools.partial(trainer.train_from, on_iteration=tick))).lower(states).compile()
-  compile_s = time.perf_counter() - start  # ahead of time: compile timed apart
-  bar.reset()  # its clock (rate, time left) from here: the compile is not training
-  start = time.perf_counter()
-  states, metrics = jax.block_until_ready(train(states))
-  train_s = time.perf_counter() - start
+  def compiled(done):  # its clock (rate, time left) from here: the compile is not training
+    bar.reset()
+    bar.update(done * per_iter * seeds)
+
+  chunk = None if chunk_steps is None else max(1, chunk_steps // per_iter)
+  partial = os.path.join(out, name, "partial") if chunk else None
+  states, metrics, compile_s, train_s, first = train_in_chunks(trainer, states, chunk, partial, tick, compiled)
   jax.effects_barrier()  # the last ticks, which need not have run when the result is ready
   bar.close()
   # Every cell is evaluated from the paper's home starts, also the gripper skill trained near the object.
@@ -142,40 +246,57 @@ def run_cell(name: str, overrides: list[str], seeds: int, eval_episodes: int, ou
     summary = {"run_dir": os.path.abspath(folder), "step": iters * per_iter} | summarize(wb_s, trainer.env.enclosed_width)
     write_eval(folder, summary, np.asarray(wb_s.alpha))
     seed_rows.append(summary)
-  total = train_cfg.num_iterations * per_iter * seeds
+  trained = (train_cfg.num_iterations - first) * per_iter * seeds  # by this process
   row = {"cell": name, "tau": train_cfg.tau, "mode": train_cfg.mode, "seeds": seeds, "first_seed": first_seed,
          "env_steps": train_cfg.num_iterations * per_iter}
   for k in FIELDS:
     vals = np.array([r[k] for r in seed_rows])
     row[k] = round(float(vals.mean()), 3)
     row[k + "_sd"] = round(float(vals.std()), 3)
-  row |= {"compile_s": round(compile_s, 1), "train_s": round(train_s, 1), "steps_per_s": round(total / train_s, 1)}
+  row |= {"compile_s": round(compile_s, 1), "train_s": round(train_s, 1),
+          "steps_per_s": round(trained / train_s, 1) if train_s else None}
+  if first:  # continued from a kept chunk: its times and rate are this process's alone
+    row["continued_from_steps"] = first * per_iter
   with open(os.path.join(out, name, "cell.json"), "w") as f:
     json.dump(row, f, indent=1)
+  if partial:
+    shutil.rmtree(partial, ignore_errors=True)
   return row
 
 
 def run_cells(cells: list[tuple[str, list[str]]], extra: list[str], seeds: int, eval_episodes: int,
-              out: str, parallel: int = 1, first_seed: int = 0, command=None) -> list[dict]:
+              out: str, parallel: int = 1, first_seed: int = 0, command=None, chunk_steps: int | None = None) -> list[dict]:
   """run_cell for each (name, overrides + extra), each in a fresh process, up to `parallel` at once (the
   Klimek manager after its skills); their summary rows, in the order of `cells`. With parallel > 1 each
   process gets 0.9 / parallel of the GPU's memory (unless XLA_PYTHON_CLIENT_MEM_FRACTION is set) and the
   cells share the card, so their steps/s are not figures. `command(name, overrides)` gives a cell's
-  argv (default: this script's --cell); its last line of stdout is the cell's row, as JSON."""
+  argv (default: this script's --cell); its last line of stdout is the cell's row, as JSON.
+
+  A sweep cut short continues where it stopped when run again with the same --out and settings: its
+  finished cells are kept (cell_settings), and a cell trained in chunks goes on from its last chunk."""
   if os.path.exists(os.path.join(out, "summary.json")):
     sys.exit(f"error: out={out!r} already holds a sweep (summary.json): pass another --out")
+  kept = {}
+  for name, overrides in cells:  # all checked before anything runs
+    settings = {"overrides": overrides + extra, "seeds": seeds, "first_seed": first_seed, "eval_episodes": eval_episodes}
+    found = cell_settings(out, name, settings)
+    if isinstance(found, dict):
+      kept[name] = found
+      print(f"kept {name}: finished in an earlier run ({os.path.join(out, name, 'cell.json')})", flush=True)
+  chunking = [] if chunk_steps is None else ["--chunk-steps", str(chunk_steps)]
   command = command or (lambda name, overrides: [
       sys.executable, os.path.abspath(__file__), "--cell", name, json.dumps(overrides + extra), "--seeds",
-      str(seeds), "--first-seed", str(first_seed), "--eval-episodes", str(eval_episodes), "--out", out])
+      str(seeds), "--first-seed", str(first_seed), "--eval-episodes", str(eval_episodes), "--out", out, *chunking])
   env = dict(os.environ)
   if parallel > 1:
     env.setdefault("XLA_PYTHON_CLIENT_MEM_FRACTION", f"{0.9 / parallel:.2f}")
   names = [name for name, _ in cells]
   waits = {name: [s for s in SKILLS if s in names] if name in KLIMEK else [] for name in names}
   sweep = _Scheduler(command, waits, parallel, out, env)
+  sweep.rows.update(kept)
   previous = signal.signal(signal.SIGTERM, lambda *_: sys.exit("error: stopped by SIGTERM"))  # runs the finally
   try:
-    sweep.run(cells)
+    sweep.run([c for c in cells if c[0] not in kept])
   finally:
     sweep.kill()  # no cell outlives the sweep
     signal.signal(signal.SIGTERM, previous)
@@ -314,11 +435,34 @@ def readable(row: dict) -> dict:
           "train return": pm("train_return")}
 
 
+def with_rollout(cells: list[tuple[str, list[str]]], rollout: int, overrides: list[str]) -> list[tuple[str, list[str]]]:
+  """Each cell with algo.windows_per_iter = rollout / its tau (the tau= among its overrides, else its config's),
+  so that its rollout is `rollout` env steps. Exits with one line, before anything runs, where a cell's tau does
+  not divide it or the overrides set algo.windows_per_iter too."""
+  import math
+
+  from hrl_mjx.train import compose
+
+  if any(o.split("=", 1)[0].lstrip("+") == "algo.windows_per_iter" for o in overrides):
+    sys.exit("error: --rollout and algo.windows_per_iter both set the rollout: pass one of them")
+  taus = {}
+  for name, o in cells:
+    given = [int(x.split("=", 1)[1]) for x in o if x.startswith("tau=")]
+    taus[name] = given[-1] if given else int(compose(o).tau)
+  step = math.lcm(*taus.values())
+  for name, tau in taus.items():
+    if rollout % tau:
+      sys.exit(f"error: --rollout {rollout} is not a multiple of cell {name}'s tau ({tau}): allowed are multiples of "
+               f"{step} ({step}, {2 * step}, ...) for these cells")
+  return [(name, o + [f"algo.windows_per_iter={rollout // taus[name]}"]) for name, o in cells]
+
+
 def check_counts(args) -> None:
-  """Exit with one line (code 1, before anything runs) for a --seeds, --first-seed or --parallel out of range."""
-  for key, low in (("seeds", 1), ("first_seed", 0), ("parallel", 1)):
+  """Exit with one line (code 1, before anything runs) for a --seeds, --first-seed, --parallel, --rollout or
+  --chunk-steps out of range."""
+  for key, low in (("seeds", 1), ("first_seed", 0), ("parallel", 1), ("rollout", 1), ("chunk_steps", 1)):
     value = getattr(args, key, low)
-    if value < low:
+    if value is not None and value < low:
       sys.exit(f"error: --{key.replace('_', '-')} {value}: allowed are integers >= {low}")
 
 
@@ -335,13 +479,18 @@ def main(argv=None):
   p.add_argument("--quick", action="store_true", help="tiny sizes for a CPU smoke run")
   p.add_argument("--out", default="runs/tau_sweep")
   p.add_argument("--parallel", type=int, default=1, help="cells run at once, each in its own process (GPU: they share the card)")
+  p.add_argument("--rollout", type=int, help="env steps per rollout in every cell: algo.windows_per_iter = ROLLOUT / "
+                 "the cell's tau, so that every tau gets as many PPO updates per env step (default: 4 windows)")
+  p.add_argument("--chunk-steps", type=int, help="train each cell in chunks of this many env steps per seed, each kept "
+                 "in OUT/<cell>/partial: the same command run again continues a sweep cut by a time limit")
   p.add_argument("--summarize", nargs="+", metavar="DIR", help="train nothing: one table over the seed folders "
                  "DIR/<cell>/<seed> of these sweeps' --out folders (seeds of a cell pooled across them), to --out/summary.json")
   p.add_argument("--cell", nargs=2, metavar=("NAME", "OVERRIDES_JSON"), help=argparse.SUPPRESS)
   p.add_argument("overrides", nargs="*", help="extra config overrides for every cell, e.g. envs=1024")
   args = p.parse_args(argv)
   if args.cell:  # one cell, in its own process (spawned below)
-    row = run_cell(args.cell[0], json.loads(args.cell[1]), args.seeds, args.eval_episodes, args.out, args.first_seed)
+    row = run_cell(args.cell[0], json.loads(args.cell[1]), args.seeds, args.eval_episodes, args.out, args.first_seed,
+                   args.chunk_steps)
     print(json.dumps(row))
     return [row]
   if args.summarize:
@@ -351,7 +500,8 @@ def main(argv=None):
   if args.quick:
     args.taus, args.seeds, args.steps, args.eval_episodes = [5, 10], 2, 1280, 8
     args.baseline_tau = 10
-  extra = (QUICK if args.quick else []) + args.overrides + [f"total_steps={args.steps}"]
+  quick = [q for q in QUICK if not (args.rollout and q.startswith("algo.windows_per_iter="))]  # --rollout wins
+  extra = (quick if args.quick else []) + args.overrides + [f"total_steps={args.steps}"]
   cells = [(f"{e}_tau{t}", o + [f"tau={t}"]) for t in args.taus for e, o in EXPERIMENTS.items()]
   if not args.no_baselines:
     cells += [(b, o + [f"tau={args.baseline_tau}"]) for b, o in BASELINES.items()]
@@ -362,8 +512,11 @@ def main(argv=None):
       sys.exit(f"error: --only {unknown[0]!r} is not a cell: cells are {', '.join(name for name, _ in cells)}")
     cells = [(name, o) for name, o in cells if name in args.only]
   check_counts(args)
-  rows = run_cells(cells, extra, args.seeds, args.eval_episodes, args.out, args.parallel, args.first_seed)
-  meta = {"steps": args.steps, "overrides": args.overrides, "parallel": args.parallel}
+  if args.rollout is not None:
+    cells = with_rollout(cells, args.rollout, args.overrides)
+  rows = run_cells(cells, extra, args.seeds, args.eval_episodes, args.out, args.parallel, args.first_seed,
+                   chunk_steps=args.chunk_steps)
+  meta = {"steps": args.steps, "overrides": args.overrides, "parallel": args.parallel, "rollout": args.rollout}
   path = report("tau_sweep", rows, os.path.join(args.out, "summary.json"), quick=args.quick, **meta)
   if not (args.quick or args.only):  # a part of the grid does not replace the whole grid's file
     report("tau_sweep", rows, None, **meta)

@@ -52,7 +52,7 @@ class Trainer:
   rollout: Callable
   evaluate: Callable  # (state, key, num_envs episodes in parallel, physics=False, sample=False) -> (WorkerBatch, ManagerBatch)
   train: Callable[[jax.Array], tuple[TrainState, dict]]  # init, then cfg.num_iterations iterations
-  train_from: Callable[..., tuple[TrainState, dict]]  # (state, on_iteration=None): the iterations from a state
+  train_from: Callable[..., tuple[TrainState, dict]]  # (state, on_iteration=None, iterations=None): the iterations from a state
 
 
 def _optimizer(cfg: TrainConfig, lr: float):
@@ -227,18 +227,20 @@ def make_trainer(env: Env, cfg: TrainConfig, shard_minibatches: Callable | None 
                          bias=(ts.alpha_bias, ts.bias_after))
     return wb, mb
 
-  def train_from(ts: TrainState, on_iteration: Callable[[jax.Array], None] | None = None):
-    """cfg.num_iterations iterations in one scan. on_iteration(i), a host function, is called as
-    iteration i ends (jax.debug.callback; once per iteration also under vmap, where i is not batched):
-    a progress bar for a long jitted run."""
+  def train_from(ts: TrainState, on_iteration: Callable[[jax.Array], None] | None = None, iterations: int | None = None):
+    """`iterations` (default cfg.num_iterations) iterations in one scan: fewer train a run in chunks, each
+    chunk continuing the state of the last (the learning-rate schedule still counts the whole run's updates).
+    on_iteration(i), a host function, is called as iteration i of the chunk ends (jax.debug.callback; once
+    per iteration also under vmap, where i is not batched): a progress bar for a long jitted run."""
+    length = cfg.num_iterations if iterations is None else iterations
     if on_iteration is None:
-      return jax.lax.scan(lambda s, _: iteration(s), ts, None, length=cfg.num_iterations)
+      return jax.lax.scan(lambda s, _: iteration(s), ts, None, length=length)
 
     def body(s, i):
       s, metrics = iteration(s)
       jax.debug.callback(on_iteration, i)
       return s, metrics
-    return jax.lax.scan(body, ts, jnp.arange(cfg.num_iterations))
+    return jax.lax.scan(body, ts, jnp.arange(length))
 
   def train(key):
     return train_from(init(key))

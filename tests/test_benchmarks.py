@@ -355,3 +355,100 @@ def test_cpu_model_names_the_first_processor_its_family_and_vector_isa(tmp_path)
   info.write_text("processor\t: 0\nmodel name\t: Intel(R) Xeon(R)\nflags\t\t: fpu avx avx2\n")
   assert common.cpu_model(str(info)) == "Intel(R) Xeon(R), avx2"
   assert common.cpu_model(str(tmp_path / "missing")) == ""
+
+
+@pytest.mark.parametrize("total,chunk,sizes", [
+    (10, None, [10]), (10, 20, [10]), (10, 5, [5, 5]), (12, 5, [4, 4, 4]), (11, 4, [4, 4, 3]), (7, 1, [1] * 7)])
+def test_chunk_sizes_cover_the_run_with_one_program_where_they_can(total, chunk, sizes):
+  from benchmarks.tau_sweep import chunk_sizes
+
+  assert chunk_sizes(total, chunk) == sizes
+
+
+def test_a_sweep_cell_cut_between_chunks_continues_to_the_state_of_an_uncut_run(tmp_path, monkeypatch):
+  """train_in_chunks: a run in one scan, and the same run in chunks of 2 iterations cut after its second
+  chunk and started again from its folder, end in the same state with the same metrics; the learning rate
+  (linear to 0) counts the whole run's updates in every chunk."""
+  import jax
+  import numpy as np
+
+  import hrl_mjx.checkpoint
+  from benchmarks.tau_sweep import train_in_chunks
+  from hrl_mjx.config import TrainConfig
+  from hrl_mjx.trainer import make_trainer
+  from toy_env import CountingEnv
+
+  cfg = TrainConfig(tau=5, envs=2, episode_length=20, windows_per_iter=2, num_minibatches=1, total_steps=120,
+                    mode="hierarchical", worker_hidden=(8,), manager_hidden=(8,), lr_schedule="linear")
+  trainer = make_trainer(CountingEnv([7.0, 0.0]), cfg)
+  assert cfg.num_iterations == 6
+  states = jax.vmap(trainer.init)(jax.random.split(jax.random.PRNGKey(0), 2))
+  whole, whole_m, *_, first = train_in_chunks(trainer, states)
+  assert first == 0
+
+  class Cut(Exception):
+    pass
+
+  saved, real_save = [], hrl_mjx.checkpoint.Checkpointer.save
+
+  def save_then_cut(self, step, state, metrics=None):
+    real_save(self, step, state, metrics)
+    saved.append(step)
+    if len(saved) == 2:
+      raise Cut
+
+  partial = str(tmp_path / "partial")
+  monkeypatch.setattr(hrl_mjx.checkpoint.Checkpointer, "save", save_then_cut)
+  with pytest.raises(Cut):
+    train_in_chunks(trainer, states, 2, partial)
+  monkeypatch.setattr(hrl_mjx.checkpoint.Checkpointer, "save", real_save)
+  started = []
+  cut, cut_m, _, train_s, first = train_in_chunks(trainer, states, 2, partial, on_compiled=started.append)
+  assert saved == [2, 4] and first == 4 and started == [4] and train_s > 0
+  same = jax.tree.map(lambda a, b: np.array_equal(np.asarray(a), np.asarray(b)), whole, cut)
+  assert all(jax.tree.leaves(same)) and np.asarray(cut.iteration).tolist() == [6, 6]
+  assert set(cut_m) == set(whole_m) and all(cut_m[k].shape == (2, 6) for k in cut_m)
+  for k in whole_m:
+    np.testing.assert_array_equal(cut_m[k], whole_m[k], err_msg=k)
+  # A folder whose last chunk was kept trains nothing more.
+  again, again_m, compile_s, train_s, first = train_in_chunks(trainer, states, 2, partial)
+  assert first == 6 and compile_s == train_s == 0.0 and int(again.iteration[0]) == 6
+  np.testing.assert_array_equal(again_m["episode_return"], whole_m["episode_return"])
+
+
+def test_a_sweep_run_again_keeps_its_finished_cells_and_refuses_other_settings(tmp_path, capsys):
+  """run_cells with an --out of an earlier, cut run: finished cells (cell.json) are kept, not run again;
+  a cell folder with other settings, or one without settings.json, stops the sweep before anything runs."""
+  from benchmarks import tau_sweep
+
+  out, log = tmp_path / "out", tmp_path / "log"
+  cells = [("exp1_tau5", ["tau=5"]), ("exp1_tau10", ["tau=10"])]
+  tau_sweep.run_cells(cells[:1], ["total_steps=9"], 1, 1, str(out), command=_fake_cells(log))
+  (out / "exp1_tau5" / "cell.json").write_text(json.dumps({"cell": "exp1_tau5", "kept": True}))
+  rows = tau_sweep.run_cells(cells, ["total_steps=9"], 1, 1, str(out), command=_fake_cells(log))
+  assert rows == [{"cell": "exp1_tau5", "kept": True}, {"cell": "exp1_tau10"}]
+  assert log.read_text().split() == ["start", "exp1_tau5", "end", "exp1_tau5", "start", "exp1_tau10", "end", "exp1_tau10"]
+  assert "kept exp1_tau5" in capsys.readouterr().out
+  with pytest.raises(SystemExit, match=r"exp1_tau5 holds cell exp1_tau5 with seeds=1, not 2: pass the same settings"):
+    tau_sweep.run_cells(cells, ["total_steps=9"], 2, 1, str(out), command=_fake_cells(log))
+  (tmp_path / "old" / "exp1_tau5").mkdir(parents=True)
+  (tmp_path / "old" / "exp1_tau5" / "cell.json").write_text("{}")
+  with pytest.raises(SystemExit, match="without settings.json"):
+    tau_sweep.run_cells(cells, [], 1, 1, str(tmp_path / "old"), command=_fake_cells(log))
+  assert log.read_text().count("start") == 2 and (tmp_path / "old" / "exp1_tau5" / "cell.json").read_text() == "{}"
+
+
+def test_rollout_gives_every_cell_the_same_rollout_length():
+  """--rollout 80: windows_per_iter = 80 / tau for each cell, the Klimek cells' tau (8) read from their config;
+  a rollout that some tau does not divide, or one set twice, is refused with one line."""
+  from benchmarks import tau_sweep
+
+  cells = [("exp1_tau5", ["experiment=paper_exp1", "tau=5"]), ("exp2_tau20", ["experiment=paper_exp2", "tau=20"]),
+           ("klimek_reacher", ["experiment=klimek_reacher"])]
+  got = dict(tau_sweep.with_rollout(cells, 80, []))
+  assert got["exp1_tau5"] == ["experiment=paper_exp1", "tau=5", "algo.windows_per_iter=16"]
+  assert got["exp2_tau20"][-1] == "algo.windows_per_iter=4" and got["klimek_reacher"][-1] == "algo.windows_per_iter=10"
+  with pytest.raises(SystemExit, match=r"--rollout 50 is not a multiple of cell exp2_tau20's tau \(20\): allowed are multiples of 40"):
+    tau_sweep.with_rollout(cells, 50, [])
+  with pytest.raises(SystemExit, match="--rollout and algo.windows_per_iter both set"):
+    tau_sweep.with_rollout(cells, 80, ["algo.windows_per_iter=2"])
