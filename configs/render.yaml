@@ -1,9 +1,11 @@
 # python -m hrl_mjx.render run_dir=RUN_DIR episodes=2
+# python -m hrl_mjx.render traj=FILE.npz
 defaults:
   - override hydra/job_logging: stdout
   - _self_
 
 run_dir: ???              # a training run folder (holds config.yaml and checkpoints/)
+traj: null                # instead of run_dir: an .npz of recorded episodes (s_qpos, s_qvel, s_alpha [T, E, ...], as benchmarks/gpu_common.sh's save_traj writes on a GPU machine), every episode drawn here without JAX; out defaults to FILE_render/
 episodes: 2               # deterministic episodes, one row each in the filmstrip, one after the other in the video
 seed: 12345               # PRNG seed of the evaluation resets (the same default as evaluate: the same episodes)
 checkpoint: latest        # latest | best

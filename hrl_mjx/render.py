@@ -1,4 +1,5 @@
 """`python -m hrl_mjx.render run_dir=RUN_DIR`: deterministic evaluation episodes as pictures.
+`python -m hrl_mjx.render traj=FILE.npz`: the same pictures of episodes recorded elsewhere (no JAX).
 
 Writes OUT/filmstrip.png (one row of frames per episode) and OUT/episodes.mp4 (OUT/episodes.gif where
 ffmpeg is missing), with t and alpha printed on every frame. The physics trajectory comes from
@@ -34,9 +35,10 @@ def camera_names(model) -> list[str]:
   return [model.camera(i).name for i in range(model.ncam)]
 
 
-def check_args(run_dir: str, episodes: int, seed: int, checkpoint: str, fps: float, width: int, height: int,
+def check_args(run_dir: str | None, episodes: int, seed: int, checkpoint: str, fps: float, width: int, height: int,
                camera: str, strip_frames: int, out: str | None) -> None:
-  """UsageError naming the first bad argument; reads only the run folder's listing and the scene file."""
+  """UsageError naming the first bad argument; reads only the run folder's listing (none for run_dir=None)
+  and the scene file."""
   def positive_int(key, value, top=None):
     if not is_int(value) or value <= 0 or (top and value > top):
       raise UsageError(f"{key}={value!r} is invalid: must be an integer in [1, {top}]" if top else
@@ -54,7 +56,8 @@ def check_args(run_dir: str, episodes: int, seed: int, checkpoint: str, fps: flo
     raise UsageError(f"fps={fps!r} is invalid: must be a number in (0, 1000]")
   if out is not None and os.path.exists(out) and not os.path.isdir(out):
     raise UsageError(f"out={out!r} is invalid: it is a file, must be a folder (or not exist yet)")
-  check_run(run_dir, checkpoint)
+  if run_dir is not None:
+    check_run(run_dir, checkpoint)
   import mujoco
 
   names = camera_names(mujoco.MjModel.from_xml_path(SCENE))
@@ -224,6 +227,43 @@ def write_media(model, qpos, qvel, alpha, out: str, fps: float = 50, width: int 
   return {"filmstrip": filmstrip, "video": video.path, "frames": episodes * length, "episode_length": length}
 
 
+TRAJ_KEYS = ("s_qpos", "s_qvel", "s_alpha")  # as benchmarks/gpu_common.sh's save_traj writes them
+
+
+def load_traj(path: str, nq: int, nv: int):
+  """(qpos [T, E, nq], qvel [T, E, nv], alpha [T, E]) of a recorded-episodes .npz; UsageError naming traj
+  where it is missing, unreadable or of another model."""
+  import numpy as np
+
+  try:
+    with np.load(path) as z:
+      arrays = {k: np.asarray(z[k]) for k in TRAJ_KEYS if k in z.files}
+  except (OSError, ValueError) as e:
+    raise UsageError(f"traj={path!r} is invalid: not a readable .npz ({type(e).__name__})") from None
+  missing = [k for k in TRAJ_KEYS if k not in arrays]
+  if missing:
+    raise UsageError(f"traj={path!r} is invalid: it has no {missing[0]} (needs {', '.join(TRAJ_KEYS)})")
+  qpos, qvel, alpha = (arrays[k] for k in TRAJ_KEYS)
+  if qpos.ndim != 3 or qpos.shape[2] != nq or qvel.shape != qpos.shape[:2] + (nv,) or alpha.shape != qpos.shape[:2]:
+    raise UsageError(f"traj={path!r} is invalid: s_qpos {qpos.shape}, s_qvel {qvel.shape}, s_alpha {alpha.shape}; "
+                     f"the scene needs [T, E, {nq}], [T, E, {nv}] and [T, E]")
+  return qpos, qvel, alpha
+
+
+def render_traj(traj: str, out: str | None = None, fps: float = 50, width: int = 320, height: int = 240,
+                camera: str = "front", strip_frames: int = 8) -> dict:
+  """write_media of every episode in `traj`, an .npz of recorded episodes (s_qpos [T, E, nq], s_qvel [T, E, nv],
+  s_alpha [T, E], as save_traj writes on a GPU machine), drawn with the scene file's model; out defaults to
+  the file's name without .npz plus _render."""
+  out = out if out is not None else os.path.splitext(traj)[0] + "_render"
+  check_args(None, 1, 0, "latest", fps, width, height, camera, strip_frames, out)
+  import mujoco
+
+  model = mujoco.MjModel.from_xml_path(SCENE)
+  qpos, qvel, alpha = load_traj(traj, model.nq, model.nv)
+  return write_media(model, qpos, qvel, alpha, out, fps, width, height, camera, strip_frames)
+
+
 def prevalidate(argv: list[str]) -> None:
   """A mistyped key or bad override syntax: one line and exit code 2, before Hydra prints its own."""
   from hydra import compose, initialize_config_dir
@@ -244,8 +284,15 @@ def prevalidate(argv: list[str]) -> None:
 @hydra.main(config_path=CONFIG_DIR, config_name="render", version_base=None)
 def main(cfg: DictConfig) -> None:
   try:
+    if cfg.traj is not None:
+      if not OmegaConf.is_missing(cfg, "run_dir"):
+        raise UsageError("traj and run_dir are both given: pass one (traj draws recorded episodes, run_dir plays a run)")
+      r = render_traj(cfg.traj, cfg.out, cfg.fps, cfg.width, cfg.height, cfg.camera, cfg.strip_frames)
+      print(f"{r['frames']} frames ({r['frames'] // r['episode_length']} episodes of {r['episode_length']} steps from {cfg.traj}):")
+      print(f"wrote {r['filmstrip']} and {r['video']}")
+      return
     if OmegaConf.is_missing(cfg, "run_dir"):
-      raise UsageError("run_dir is missing: pass run_dir=RUN_DIR, a training run folder")
+      raise UsageError("run_dir is missing: pass run_dir=RUN_DIR, a training run folder (or traj=FILE.npz)")
     r = render(cfg.run_dir, cfg.episodes, cfg.seed, cfg.checkpoint, cfg.out, cfg.fps, cfg.width, cfg.height,
                cfg.camera, cfg.strip_frames)
   except UsageError as e:

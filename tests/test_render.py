@@ -128,3 +128,26 @@ def test_video_falls_back_to_gif_without_ffmpeg(tmp_path, monkeypatch):
   gif = Image.open(video.path)
   assert video.path.endswith("episodes.gif") and gif.n_frames == 5 and gif.size == (W, H)
   assert gif.info["duration"] == 50  # 1000 ms / 20 fps
+
+
+def test_render_draws_recorded_episodes_as_it_draws_the_run(trained, rendered, tmp_path):
+  """traj=NPZ (episodes recorded elsewhere, as gpu_common.sh's save_traj writes them) gives the filmstrip that
+  run_dir= gives for the same episodes, pixel for pixel; a file without s_alpha, or traj with run_dir, is
+  refused with one line (exit 2) and writes nothing."""
+  from hrl_mjx.render import trajectory
+
+  _, qpos, qvel, alpha, step = trajectory(trained, EPISODES)
+  npz = tmp_path / "traj.npz"
+  np.savez_compressed(npz, s_qpos=qpos, s_qvel=qvel, s_alpha=alpha, s_step=step)
+  proc = cli("hrl_mjx.render", f"traj={npz}", f"width={W}", f"height={H}", f"strip_frames={STRIP}", "fps=25")
+  assert f"{EPISODES} episodes of {LENGTH} steps" in proc.stdout
+  drawn = np.asarray(Image.open(tmp_path / "traj_render" / "filmstrip.png").convert("RGB"))
+  np.testing.assert_array_equal(drawn, np.asarray(Image.open(rendered[0] / "filmstrip.png").convert("RGB")))
+  assert (tmp_path / "traj_render" / "episodes.mp4").stat().st_size > 0
+  np.savez(tmp_path / "bad.npz", s_qpos=qpos, s_qvel=qvel)
+  for args, says in (([f"traj={tmp_path / 'bad.npz'}"], "it has no s_alpha"),
+                     ([f"traj={npz}", f"run_dir={trained}"], "traj and run_dir are both given")):
+    proc = cli("hrl_mjx.render", *args, f"out={tmp_path / 'none'}", check=False)
+    lines = [line for line in proc.stderr.splitlines() if line.strip()]
+    assert proc.returncode == 2 and len(lines) == 1 and says in lines[0], proc.stderr
+  assert not (tmp_path / "none").exists()
