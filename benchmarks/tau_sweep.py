@@ -177,11 +177,11 @@ def run_cell(name: str, overrides: list[str], seeds: int, eval_episodes: int, ou
   """Train seeds first_seed .. first_seed + seeds - 1 of one setting in one vmapped computation, evaluate
   each, write run folders. With `chunk_steps` (env steps per seed) the training runs in chunks kept in
   OUT/<name>/partial (train_in_chunks), which a later call continues; it is removed once the cell is written."""
+  import shutil
+
   import jax
   import numpy as np
   from omegaconf import OmegaConf
-
-  import shutil
 
   from hrl_mjx.checkpoint import Checkpointer
   from hrl_mjx.envs import GraspEnv
