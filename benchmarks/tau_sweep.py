@@ -114,6 +114,9 @@ def train_in_chunks(trainer, states, chunk: int | None = None, partial: str | No
   todo = sizes[ends.index(done) + 1:] if done in ends else chunk_sizes(total - done, chunk)
   programs, compile_s, train_s = {}, 0.0, 0.0
 
+  def joined():  # the metrics so far, {key: [seeds, iterations]}
+    return {k: np.concatenate([np.asarray(p[k]) for p in parts], axis=1) for k in parts[0]}
+
   def program(n):  # compiled ahead of time when first needed, timed apart from training
     nonlocal compile_s
     if n not in programs:
@@ -134,16 +137,14 @@ def train_in_chunks(trainer, states, chunk: int | None = None, partial: str | No
       parts.append(jax.device_get(metrics))
       done += n
       if ckpt is not None:  # also the last: a run cut while it is evaluated is not trained again
-        kept = {k: np.concatenate([p[k] for p in parts], axis=1) for k in parts[0]}
         tmp = os.path.join(partial, "metrics.tmp.npz")
-        np.savez(tmp, **kept)
+        np.savez(tmp, **joined())
         os.replace(tmp, os.path.join(partial, "metrics.npz"))
         ckpt.save(done, states)
   finally:
     if ckpt is not None:
       ckpt.close()
-  metrics = {k: np.concatenate([np.asarray(p[k]) for p in parts], axis=1) for k in parts[0]}
-  return states, metrics, compile_s, train_s, first
+  return states, joined(), compile_s, train_s, first
 
 
 def cell_settings(out: str, name: str, settings: dict):
