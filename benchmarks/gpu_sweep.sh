@@ -1,11 +1,12 @@
 # On the GPU machine, after `. benchmarks/gpu_setup.sh`: benchmarks/tau_sweep.py ARGS --out $DIR, stopped at LIMIT
 # (the whole command's seconds), then each folder of DIR packed into $OUT/<folder>.tgz: a finished cell without its
-# seeds' checkpoints, a cut cell with OUT/<cell>/partial (its last chunk's state, with --chunk-steps). Unpack them
-# into DIR here and carry DIR: the same command then continues the sweep (finished cells kept, cut ones resumed).
-# The device returns at most 8 files: five cells, logs/, summary.json and jax_cache.tgz. The carry is 64 MiB and a cut cell's
-# partial/ is about 3.6 MB a seed: move benchmarks/results/ (37 MB, not needed there) out of the working tree
-# for the call and back after it, and carry [".whl", "$DIR"] (session 35).
-#   DIR=.gpu_sweep OUT=/path LIMIT=590 bash benchmarks/gpu_sweep.sh --seeds 3 --steps 20000000 --chunk-steps 2000000 \
+# seeds' checkpoints (but for Klimek's two skills), a cut cell with OUT/<cell>/partial (its last chunk's state,
+# with --chunk-steps). Unpack them into DIR here and carry DIR: the same command then continues the sweep
+# (finished cells kept, cut ones resumed).
+# The device returns at most 8 files: six cells, logs/ and summary.json (jax_cache.tgz where one is left).
+# The carry is 64 MiB and a cut cell's partial/ is about 3.6 MB a seed: move benchmarks/results/ (37 MB, not
+# needed there) out of the working tree for the call and back after it, and carry [".whl", "$DIR"] (session 35).
+#   DIR=.gpu_sweep OUT=/path LIMIT=550 bash benchmarks/gpu_sweep.sh --seeds 3 --steps 20000000 --chunk-steps 1000000 \
 #     --rollout 80 --no-baselines --parallel 3
 #   DIR=/tmp/q OUT=/tmp/o LIMIT=900 bash benchmarks/gpu_sweep.sh --quick --only exp1_tau5 --chunk-steps 640   # CPU smoke
 # JAX's compilation cache comes back as $OUT/jax_cache.tgz; unpacked here into .jax_cache/ and carried too (if it
@@ -21,8 +22,12 @@ echo "== sweep limit $L t=$(el): $*"
 timeout -s TERM $L python3 benchmarks/tau_sweep.py "$@" --out "$DIR"; echo "== sweep rc $? t=$(el)"
 for c in "$DIR"/*/; do
   n=$(basename "$c")
-  tar czf "$OUT/$n.tgz" -C "$DIR" --exclude="$n/[0-9]*/checkpoints" "$n"
+  case $n in  # the Klimek manager (a later call's) loads its skills' checkpoints: about 3.6 MB a seed
+    klimek_reacher|klimek_gripper) tar czf "$OUT/$n.tgz" -C "$DIR" "$n" ;;
+    *) tar czf "$OUT/$n.tgz" -C "$DIR" --exclude="$n/[0-9]*/checkpoints" "$n" ;;
+  esac
 done
 [ -f "$DIR/summary.json" ] && cp "$DIR/summary.json" "$OUT/"
-[ -d "$JC" ] && tar czf "$OUT/jax_cache.tgz" -C "$JC" .
+# the device returns 8 files at most: the cache only where one is left (up to five cells)
+[ -d "$JC" ] && [ "$(ls "$OUT" | wc -l)" -lt 8 ] && tar czf "$OUT/jax_cache.tgz" -C "$JC" .
 ls -la "$OUT"; echo "end t=$(el)"
