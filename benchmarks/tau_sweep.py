@@ -369,28 +369,16 @@ class _Scheduler:
       proc.kill()
 
 
-def pays_alpha(folder: str) -> bool:
-  """Whether the run in `folder` is paid with a blend of the sub-task rewards (its alpha means something):
-  every run but flat PPO on the task reward, whose evaluation reports a stand-in alpha of 0.5."""
-  path = os.path.join(folder, "config.yaml")
-  if not os.path.isfile(path):
-    return True
-  from omegaconf import OmegaConf
-
-  cfg = OmegaConf.load(path)
-  return not (cfg.get("mode") == "flat" and cfg.get("flat_reward") == "task")
-
-
 def summarize_folders(dirs: list[str], last_frac: float = 0.25) -> list[dict]:
   """One row per cell over every seed folder DIR/<cell>/<seed> (with eval/summary.json) of all `dirs`, in
   the order first met: the mean and sd over seeds of FIELDS, of the hand-object distance at the end of the
   evaluation episodes, and of the training return (metrics.csv's episode_return over the last `last_frac`
   of the run's env steps, hrl_mjx.plots.tail_mean: the same window at 2M and at 20M steps). A seed found
   in two dirs is refused: the table would count it twice. The alpha fields are None for a cell whose runs
-  no alpha pays (pays_alpha)."""
+  no alpha pays (hrl_mjx.plots.pays_alpha)."""
   import numpy as np
 
-  from hrl_mjx.plots import read_metrics, tail_mean
+  from hrl_mjx.plots import pays_alpha, read_metrics, tail_mean
 
   seeds: dict[str, dict[int, str]] = {}
   for d in dirs:

@@ -87,6 +87,16 @@ def read_alpha_mean(run_dir) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
   return np.arange(alpha.shape[1]), alpha.mean(0), alpha.std(0)
 
 
+def pays_alpha(run_dir) -> bool:
+  """Whether the run in `run_dir` is paid with a blend of the sub-task rewards, so that its alpha means
+  something: every run but flat PPO on the task reward, which logs (and evaluates with) a stand-in 0.5."""
+  from omegaconf import OmegaConf
+
+  path = os.path.join(run_dir, "config.yaml")
+  cfg = OmegaConf.load(path) if os.path.isfile(path) else {}
+  return not (cfg.get("mode") == "flat" and cfg.get("flat_reward") == "task")
+
+
 def expand_runs(paths) -> list[str]:
   """Run folders: a folder holding metrics.csv, or a multirun folder whose numbered jobs do."""
   runs = []
@@ -210,7 +220,7 @@ def plot_alpha_training(runs: Runs, out=None, ax=None, title: str = "Manager's a
   on where iterations cut episodes (a 500-step episode is 12.5 iterations of 40 steps).
   """
   fig, ax = _axes(ax, title, "training episodes", "alpha")
-  groups = _groups(runs)
+  groups = {label: paid for label, members in _groups(runs).items() if (paid := [r for r in members if pays_alpha(r)])}
   ends = False
   for label, members in groups.items():
     n, members = len(members), [read_metrics(r) for r in members]
@@ -229,11 +239,13 @@ def plot_alpha_training(runs: Runs, out=None, ax=None, title: str = "Manager's a
     line, = ax.plot(x, mean, label=label or "alpha_mean")
     ax.fill_between(x, np.clip(mean - std, 0, 1), np.clip(mean + std, 0, 1), color=line.get_color(), alpha=0.25, lw=0,
                     label=None if label else "+- alpha_std")
+  if not groups:
+    ax.text(0.5, 0.5, "no alpha: flat PPO on the task reward", ha="center", va="center", transform=ax.transAxes)
   if ends:  # one legend entry per line style, not per setting
     ax.plot([], [], "--", color="gray", lw=1, label="episode start")
     ax.plot([], [], ":", color="gray", lw=1, label="episode end")
   ax.set_ylim(-0.02, 1.02)
-  return _finish(fig, ax, out, legend=True)
+  return _finish(fig, ax, out, legend=bool(groups))
 
 
 def _seed(run: str) -> str:
@@ -245,20 +257,25 @@ def _seed(run: str) -> str:
   return str(seed) if seed is not None else os.path.basename(os.path.normpath(run))
 
 
+def has_alpha_trace(run_dir) -> bool:
+  """Whether an evaluation of the run wrote eval/alpha_trace.csv and its alpha means something (pays_alpha)."""
+  return os.path.isfile(os.path.join(run_dir, "eval", "alpha_trace.csv")) and pays_alpha(run_dir)
+
+
 def _eval_lines(runs: Runs, out, ax, title: str, draw) -> Figure:
   """A figure of alpha over the steps of evaluation episodes: draw(ax, run, label) for each run that has
-  eval/alpha_trace.csv, labelled by setting and, within a setting of several, by seed."""
+  one (has_alpha_trace), labelled by setting and, within a setting of several, by seed."""
   fig, ax = _axes(ax, title, "env step t", "alpha")
   groups = _groups(runs)
   drawn = 0
   for label, members in groups.items():
-    members = [r for r in members if os.path.isfile(os.path.join(r, "eval", "alpha_trace.csv"))]
+    members = [r for r in members if has_alpha_trace(r)]
     names = [f"seed {_seed(r)}" for r in members] if len(members) > 1 else [""] * len(members)
     for run, name in zip(members, names):
       draw(ax, run, " ".join(s for s in (label, name) if s) or None)
       drawn += 1
   if not drawn:
-    raise FileNotFoundError("no run has eval/alpha_trace.csv: run `python -m hrl_mjx.evaluate run_dir=RUN_DIR` first")
+    raise FileNotFoundError("no run paid by alpha has eval/alpha_trace.csv: run `python -m hrl_mjx.evaluate run_dir=RUN_DIR` first")
   ax.set_ylim(-0.02, 1.02)
   return _finish(fig, ax, out, legend=drawn > 1 or any(groups))
 
@@ -288,7 +305,8 @@ def summary_table(runs: Runs, last_frac: float = 0.25) -> list[dict]:
   """One row per setting: seeds, final episode return (`tail_mean` over the last `last_frac` of each run's
   env steps, then mean and std over seeds), final alpha_mean and success_rate (the same window), and the
   evaluation's figures where eval/summary.json exists. alpha_mean is the per-episode episode_alpha_mean where
-  the run logs it, else the older per-iteration alpha_mean."""
+  the run logs it, else the older per-iteration alpha_mean; None where no run of the setting is paid by alpha
+  (pays_alpha)."""
   rows = []
   for label, members in _groups(runs).items():
     finals = {k: [] for k in ("episode_return", "alpha_mean", "success_rate")}
@@ -309,7 +327,8 @@ def summary_table(runs: Runs, last_frac: float = 0.25) -> list[dict]:
     row = {"setting": label, "runs": len(members), "env_steps": env_steps}
     row["return"] = float(np.nanmean(finals["episode_return"]))
     row["return_std"] = float(np.nanstd(finals["episode_return"]))
-    row["alpha_mean"] = float(np.nanmean(finals["alpha_mean"]))
+    paid = [a for a, run in zip(finals["alpha_mean"], members) if pays_alpha(run)]
+    row["alpha_mean"] = float(np.nanmean(paid)) if paid else None
     row["success_rate"] = float(np.nanmean(finals["success_rate"]))
     row |= {k: float(np.mean(v)) if v else None for k, v in evals.items()}
     rows.append(row)
@@ -351,7 +370,7 @@ def main(argv: list[str] | None = None) -> int:
   written = [os.path.join(out, "return.png"), os.path.join(out, "alpha_training.png")]
   plot_return(groups, written[0], band=args.band)
   plot_alpha_training(groups, written[1])
-  if any(os.path.isfile(os.path.join(r, "eval", "alpha_trace.csv")) for r in runs):
+  if any(has_alpha_trace(r) for r in runs):
     written.append(os.path.join(out, "alpha_eval.png"))
     plot_alpha_eval(groups, written[-1])
     written.append(os.path.join(out, "alpha_eval_mean.png"))

@@ -227,3 +227,26 @@ def test_alpha_training_prefers_per_episode_alpha(tmp_path):
   assert [t.get_text() for t in ax.get_legend().get_texts()] == ["episode mean", "episode start", "episode end"]
   # The last half in env steps is rows 3 and 4: episode means 0.5 and 0.4 (their alpha_mean: 0.8 and 0.3).
   assert plots.summary_table(str(path), last_frac=0.5)[0]["alpha_mean"] == pytest.approx(0.45)
+
+
+def test_flat_task_runs_have_no_alpha_to_draw(seeds, tmp_path):
+  """Flat PPO on the task reward logs and evaluates with a stand-in alpha of 0.5: the alpha figures leave its
+  runs out and the table shows no alpha for it, while a blended run beside it is drawn as before."""
+  _, a, _ = seeds
+  task = write_run(tmp_path / "task" / "0", [2.0] * 4, [0.5] * 4, trace={0: [0.5] * 4})
+  cfg = OmegaConf.load(os.path.join(task, "config.yaml"))
+  cfg.mode, cfg.flat_reward = "flat", "task"
+  OmegaConf.save(cfg, os.path.join(task, "config.yaml"))
+  assert not plots.pays_alpha(task) and plots.pays_alpha(a)
+  runs = {"task": task, "exp1": a}
+  ax = plots.plot_alpha_training(runs).axes[0]
+  assert [t.get_text() for t in ax.get_legend().get_texts()] == ["exp1"]
+  np.testing.assert_allclose(ax.lines[0].get_ydata(), [0.5, 0.6, 0.7, 0.8])
+  assert [line.get_label() for line in plots.plot_alpha_eval(runs).axes[0].lines] == ["exp1"]
+  rows = plots.summary_table(runs)
+  assert rows[0]["alpha_mean"] is None and rows[1]["alpha_mean"] == pytest.approx(0.8)
+  assert "| task | 1 | 6400 | 2.000 | 0.000 | - |" in plots.format_table(rows)
+  only_task = plots.plot_alpha_training(task).axes[0]
+  assert not only_task.lines and only_task.get_legend() is None and "no alpha" in only_task.texts[0].get_text()
+  with pytest.raises(FileNotFoundError, match="alpha_trace"):
+    plots.plot_alpha_eval(task)
