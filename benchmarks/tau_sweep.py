@@ -7,13 +7,15 @@
     python benchmarks/tau_sweep.py --seeds 3 --rollout 80 --no-baselines   # the fair tau comparison: 80-step rollouts at every tau
     python3 benchmarks/tau_sweep.py --steps 20000000 --chunk-steps 2000000 --out O   # run again to continue a cut sweep
     python benchmarks/tau_sweep.py --summarize A B --out C        # one table over the seeds in sweeps A and B
+    python3 benchmarks/tau_sweep.py --seeds 3 --merge-bias --no-baselines   # GPU: exp1 and exp2 of a tau as one program
 
 Cells: experiment 1 (plain alpha) and experiment 2 (biased alpha, b = 0.5, N = 100) at every tau, and
 the baselines once (flat PPO on the task reward, on a fixed blend alpha = 0.5 and on a linear
 schedule alpha from 1 to 0; Klimek et al.'s two frozen skills under a hard-choice manager, its skills
 pre-trained first as two more flat cells), all at the same budget and seeds. The seeds of one cell train in one
 jitted computation (`jax.vmap` of `Trainer.train` over PRNG keys); every cell runs in a fresh
-process, so compile caches and device memory do not leak between cells; its output goes to OUT/logs/,
+process (with --merge-bias, exp1 and exp2 at one tau share one: they differ only in the bias, which is
+data of the state), so compile caches and device memory do not leak between taus; its output goes to OUT/logs/,
 and the console gets each running cell's progress bar every 30 s.
 
 Each seed is written as a run folder (config.yaml, metrics.csv, checkpoints/latest, eval/summary.json,
@@ -56,6 +58,9 @@ def skill_dir(out: str, skill: str, seed: int) -> str:
 QUICK = ["envs=16", "env.episode_length=40", "algo.windows_per_iter=2", "algo.worker_hidden=[32,32]",
          "algo.manager_hidden=[16]", "algo.num_minibatches=2"]
 PROGRESS_S = 30.0  # seconds between a cell's progress-bar updates, and between run_cells' relays of them
+# Config keys that are data of the TrainState, not of the compiled program: cells that differ only in these
+# (exp1 and exp2 at one tau) can train as one vmapped program (--merge-bias).
+BIAS_KEYS = ("alpha_bias", "bias_after")
 FIELDS = ("episode_return", "success_rate", "reached_rate", "grasped_rate", "lifted_rate", "alpha_start", "alpha_end")
 
 
@@ -175,9 +180,30 @@ def cell_settings(out: str, name: str, settings: dict):
 
 def run_cell(name: str, overrides: list[str], seeds: int, eval_episodes: int, out: str, first_seed: int = 0,
              chunk_steps: int | None = None) -> dict:
-  """Train seeds first_seed .. first_seed + seeds - 1 of one setting in one vmapped computation, evaluate
-  each, write run folders. With `chunk_steps` (env steps per seed) the training runs in chunks kept in
-  OUT/<name>/partial (train_in_chunks), which a later call continues; it is removed once the cell is written."""
+  """run_group of one cell: its row."""
+  return run_group([(name, overrides)], seeds, eval_episodes, out, first_seed, chunk_steps)[0]
+
+
+def program_difference(a, b) -> str | None:
+  """The first config key (TrainConfig or GraspConfig field) in which the builds `a` and `b` ((train, env)
+  configs) differ, other than BIAS_KEYS, which are data of the state: None where they compile to one program."""
+  (ta, ea), (tb, eb) = a, b
+  tb = dataclasses.replace(tb, **{k: getattr(ta, k) for k in BIAS_KEYS})
+  for prefix, x, y in (("", ta, tb), ("env.", ea, eb)):
+    for f in dataclasses.fields(x):
+      if getattr(x, f.name) != getattr(y, f.name):
+        return prefix + f.name
+  return None
+
+
+def run_group(members: list[tuple[str, list[str]]], seeds: int, eval_episodes: int, out: str, first_seed: int = 0,
+              chunk_steps: int | None = None) -> list[dict]:
+  """Train seeds first_seed .. first_seed + seeds - 1 of each member cell (name, overrides) in one vmapped
+  computation, evaluate each, write run folders; one row per member. Several members must compile to one
+  program (they may differ only in BIAS_KEYS: exp1 and exp2 at one tau), else it exits with one line naming
+  the key. With `chunk_steps` (env steps per seed) the training runs in chunks kept in
+  OUT/<first member>/partial (train_in_chunks), which a later call continues; it is removed once every
+  member is written."""
   import shutil
 
   import jax
@@ -193,34 +219,45 @@ def run_cell(name: str, overrides: list[str], seeds: int, eval_episodes: int, ou
   from tqdm.auto import tqdm
 
   enable_compilation_cache()
-  if name in KLIMEK:  # the first seed's skills give the structure; every seed gets its own below
-    overrides = overrides + [f"{k}_run={skill_dir(out, k, first_seed)}" for k in ("reacher", "gripper")]
-  cfg = compose(overrides)
-  train_cfg, env_cfg = build_configs(cfg)
+  names = [name for name, _ in members]
+  # The first seed's skills give a Klimek cell's structure; every seed gets its own below.
+  cfgs = [compose(o + [f"{k}_run={skill_dir(out, k, first_seed)}" for k in ("reacher", "gripper")] if name in KLIMEK else o)
+          for name, o in members]
+  builds = [build_configs(c) for c in cfgs]
+  for name, b in zip(names[1:], builds[1:]):
+    key = program_difference(builds[0], b)
+    if key is not None:
+      sys.exit(f"error: cells {names[0]} and {name} cannot train as one program: they differ in {key} "
+               f"(allowed to differ: {', '.join(BIAS_KEYS)})")
+  train_cfg, env_cfg = builds[0]
   trainer = make_trainer(GraspEnv(env_cfg), train_cfg)
   ids = range(first_seed, first_seed + seeds)
   # One seed at a time: a vmapped init runs batched QRs (the orthogonal initialiser) whose LAPACK kernels,
   # on a 2-core CPU, each waited on XLA's thread pool for chunks only the other could run, and hung (gdb).
   init = jax.jit(trainer.init)
-  states = jax.tree.map(lambda *x: jax.numpy.stack(x), *[init(jax.random.PRNGKey(s)) for s in ids])  # seed s = the CLI's seed=s
+
+  def member_init(tc, s):  # seed s = the CLI's seed=s; the member's own bias (data of the state)
+    st = init(jax.random.PRNGKey(s))
+    return st.replace(**{k: jax.numpy.asarray(getattr(tc, k), getattr(st, k).dtype) for k in BIAS_KEYS})
+  stack = lambda trees: jax.tree.map(lambda *x: jax.numpy.stack(x), *trees)  # noqa: E731
+  states = stack([member_init(tc, s) for tc, _ in builds for s in ids])  # member-major: [members * seeds]
   if train_cfg.frozen_skills:
-    skills = [{k: load_skill(skill_dir(out, k, s)).params for k in ("reacher", "gripper")}
-              for s in ids]
-    states = states.replace(worker_params=jax.tree.map(lambda *x: jax.numpy.stack(x), *skills))
-  per_iter = train_cfg.steps_per_iter
+    skills = [{k: load_skill(skill_dir(out, k, s)).params for k in ("reacher", "gripper")} for _ in members for s in ids]
+    states = states.replace(worker_params=stack(skills))
+  per_iter, runs = train_cfg.steps_per_iter, seeds * len(members)
   # stderr (OUT/logs/<cell>.err) gets a progress bar, whose latest line run_cells relays to the console.
-  bar = tqdm(total=train_cfg.num_iterations * per_iter * seeds, unit="step", unit_scale=True, mininterval=PROGRESS_S,
-             desc=f"{name} (seed{'s' if seeds > 1 else ''} {', '.join(map(str, ids))})", file=sys.stderr)
+  bar = tqdm(total=train_cfg.num_iterations * per_iter * runs, unit="step", unit_scale=True, mininterval=PROGRESS_S,
+             desc=f"{'+'.join(names)} (seed{'s' if seeds > 1 else ''} {', '.join(map(str, ids))})", file=sys.stderr)
 
   def tick(i):  # once per iteration of all seeds (i is not batched)
-    bar.update(per_iter * seeds)
+    bar.update(per_iter * runs)
 
   def compiled(done):  # its clock (rate, time left) from here: the compile is not training
     bar.reset()
-    bar.update(done * per_iter * seeds)
+    bar.update(done * per_iter * runs)
 
   chunk = None if chunk_steps is None else max(1, chunk_steps // per_iter)
-  partial = os.path.join(out, name, "partial") if chunk else None
+  partial = os.path.join(out, names[0], "partial") if chunk else None
   states, metrics, compile_s, train_s, first = train_in_chunks(trainer, states, chunk, partial, tick, compiled)
   jax.effects_barrier()  # the last ticks, which need not have run when the result is ready
   bar.close()
@@ -228,76 +265,111 @@ def run_cell(name: str, overrides: list[str], seeds: int, eval_episodes: int, ou
   home = trainer if env_cfg.near_start == env_cfg.held_start == 0 else make_trainer(
       GraspEnv(dataclasses.replace(env_cfg, near_start=0.0, held_start=0.0)), train_cfg)
   evaluate = jax.jit(jax.vmap(lambda s, k: home.evaluate(s, k, eval_episodes)[0]))
-  eval_keys = jax.numpy.stack([jax.random.fold_in(jax.random.PRNGKey(12345), s) for s in ids])  # by seed alone
+  eval_keys = jax.numpy.stack([jax.random.fold_in(jax.random.PRNGKey(12345), s) for _ in members for s in ids])  # by seed alone
   wb = jax.device_get(evaluate(states, eval_keys))
   metrics = jax.device_get(metrics)
-  seed_rows = []
-  for i, s in enumerate(ids):
-    folder = os.path.join(out, name, str(s))
-    os.makedirs(folder, exist_ok=True)
-    own = {"seed": s, "run_dir": folder}
-    if train_cfg.frozen_skills:  # seed s trained with the skills of seed s
-      own |= {f"{k}_run": skill_dir(out, k, s) for k in ("reacher", "gripper")}
-    OmegaConf.save(OmegaConf.merge(cfg, own), os.path.join(folder, "config.yaml"))
-    iters = write_metrics_csv(os.path.join(folder, "metrics.csv"), {k: v[i] for k, v in metrics.items()}, per_iter)
-    ckpt = Checkpointer(folder)  # the final state: `python -m hrl_mjx.render run_dir=<folder>` reads it
-    ckpt.save(iters, jax.tree.map(lambda x, i=i: x[i], states))
-    ckpt.close()
-    wb_s = jax.tree.map(lambda x, i=i: x[i], wb)
-    summary = {"run_dir": os.path.abspath(folder), "step": iters * per_iter} | summarize(wb_s, trainer.env.enclosed_width)
-    write_eval(folder, summary, np.asarray(wb_s.alpha))
-    seed_rows.append(summary)
-  trained = (train_cfg.num_iterations - first) * per_iter * seeds  # by this process
-  row = {"cell": name, "tau": train_cfg.tau, "mode": train_cfg.mode, "seeds": seeds, "first_seed": first_seed,
-         "env_steps": train_cfg.num_iterations * per_iter}
-  for k in FIELDS:
-    vals = np.array([r[k] for r in seed_rows])
-    row[k] = round(float(vals.mean()), 3)
-    row[k + "_sd"] = round(float(vals.std()), 3)
-  row |= {"compile_s": round(compile_s, 1), "train_s": round(train_s, 1),
-          "steps_per_s": round(trained / train_s, 1) if train_s else None}
-  if first:  # continued from a kept chunk: its times and rate are this process's alone
-    row["continued_from_steps"] = first * per_iter
-  with open(os.path.join(out, name, "cell.json"), "w") as f:
-    json.dump(row, f, indent=1)
+  trained = (train_cfg.num_iterations - first) * per_iter * runs  # by this process
+  rows = []
+  for j, (name, cfg) in enumerate(zip(names, cfgs)):
+    seed_rows = []
+    for i, s in enumerate(ids):
+      k = j * seeds + i
+      folder = os.path.join(out, name, str(s))
+      os.makedirs(folder, exist_ok=True)
+      own = {"seed": s, "run_dir": folder}
+      if train_cfg.frozen_skills:  # seed s trained with the skills of seed s
+        own |= {f"{sk}_run": skill_dir(out, sk, s) for sk in ("reacher", "gripper")}
+      OmegaConf.save(OmegaConf.merge(cfg, own), os.path.join(folder, "config.yaml"))
+      iters = write_metrics_csv(os.path.join(folder, "metrics.csv"), {m: v[k] for m, v in metrics.items()}, per_iter)
+      ckpt = Checkpointer(folder)  # the final state: `python -m hrl_mjx.render run_dir=<folder>` reads it
+      ckpt.save(iters, jax.tree.map(lambda x, k=k: x[k], states))
+      ckpt.close()
+      wb_s = jax.tree.map(lambda x, k=k: x[k], wb)
+      summary = {"run_dir": os.path.abspath(folder), "step": iters * per_iter} | summarize(wb_s, trainer.env.enclosed_width)
+      write_eval(folder, summary, np.asarray(wb_s.alpha))
+      seed_rows.append(summary)
+    row = {"cell": name, "tau": train_cfg.tau, "mode": train_cfg.mode, "seeds": seeds, "first_seed": first_seed,
+           "env_steps": train_cfg.num_iterations * per_iter}
+    for f in FIELDS:
+      vals = np.array([r[f] for r in seed_rows])
+      row[f] = round(float(vals.mean()), 3)
+      row[f + "_sd"] = round(float(vals.std()), 3)
+    # With several members, the times and the rate are the whole program's: all members' steps.
+    row |= {"compile_s": round(compile_s, 1), "train_s": round(train_s, 1),
+            "steps_per_s": round(trained / train_s, 1) if train_s else None}
+    if len(names) > 1:
+      row["merged_with"] = [n for n in names if n != name]
+    if first:  # continued from a kept chunk: its times and rate are this process's alone
+      row["continued_from_steps"] = first * per_iter
+    rows.append(row)
+  for row in rows:  # together at the end: the members finish as one
+    with open(os.path.join(out, row["cell"], "cell.json"), "w") as f:
+      json.dump(row, f, indent=1)
   if partial:
     shutil.rmtree(partial, ignore_errors=True)
-  return row
+  return rows
+
+
+def merged_groups(cells: list[tuple[str, list[str]]], merge: bool) -> list[list[tuple[str, list[str]]]]:
+  """The processes of a sweep, each a list of cells: with `merge`, exp1_tauT and exp2_tauT (both among `cells`)
+  in one, at exp1_tauT's place; every other cell alone."""
+  names = [name for name, _ in cells]
+  def partner(name):
+    return f"exp2_{name[5:]}" if name.startswith("exp1_") else None
+  groups, taken = [], set()
+  for name, o in cells:
+    if name in taken:
+      continue
+    group = [(name, o)]
+    if merge and partner(name) in names:
+      group.append(cells[names.index(partner(name))])
+    taken |= {n for n, _ in group}
+    groups.append(group)
+  return groups
 
 
 def run_cells(cells: list[tuple[str, list[str]]], extra: list[str], seeds: int, eval_episodes: int,
-              out: str, parallel: int = 1, first_seed: int = 0, command=None, chunk_steps: int | None = None) -> list[dict]:
-  """run_cell for each (name, overrides + extra), each in a fresh process, up to `parallel` at once (the
-  Klimek manager after its skills); their summary rows, in the order of `cells`. With parallel > 1 each
-  process gets 0.9 / parallel of the GPU's memory (unless XLA_PYTHON_CLIENT_MEM_FRACTION is set) and the
-  cells share the card, so their steps/s are not figures. `command(name, overrides)` gives a cell's
-  argv (default: this script's --cell); its last line of stdout is the cell's row, as JSON.
+              out: str, parallel: int = 1, first_seed: int = 0, command=None, chunk_steps: int | None = None,
+              merge: bool = False) -> list[dict]:
+  """run_group for each group of merged_groups (cells (name, overrides + extra)), each in a fresh process, up to
+  `parallel` at once (the Klimek manager after its skills); their summary rows, in the order of `cells`. With
+  parallel > 1 each process gets 0.9 / parallel of the GPU's memory (unless XLA_PYTHON_CLIENT_MEM_FRACTION is
+  set) and the cells share the card, so their steps/s are not figures. `command(members)` gives a process's
+  argv for its cells [(name, overrides)] (default: this script's --cell, once per member); its last line of
+  stdout is its rows, as a JSON list (or one row).
 
-  A sweep cut short continues where it stopped when run again with the same --out and settings: its
-  finished cells are kept (cell_settings), and a cell trained in chunks goes on from its last chunk."""
+  A sweep cut short continues where it stopped when run again with the same --out and settings (merge included):
+  its finished cells are kept (cell_settings), and a cell trained in chunks goes on from its last chunk."""
   if os.path.exists(os.path.join(out, "summary.json")):
     sys.exit(f"error: out={out!r} already holds a sweep (summary.json): pass another --out")
-  kept = {}
-  for name, overrides in cells:  # all checked before anything runs
-    settings = {"overrides": overrides + extra, "seeds": seeds, "first_seed": first_seed, "eval_episodes": eval_episodes}
-    found = cell_settings(out, name, settings)
-    if isinstance(found, dict):
-      kept[name] = found
-      print(f"kept {name}: finished in an earlier run ({os.path.join(out, name, 'cell.json')})", flush=True)
+  cells = [(name, overrides + extra) for name, overrides in cells]
+  groups, kept = merged_groups(cells, merge), {}
+  for group in groups:  # all checked before anything runs
+    for name, overrides in group:
+      settings = {"overrides": overrides, "seeds": seeds, "first_seed": first_seed, "eval_episodes": eval_episodes}
+      if len(group) > 1:
+        settings["merged_with"] = [n for n, _ in group if n != name]
+      found = cell_settings(out, name, settings)
+      if isinstance(found, dict):
+        kept[name] = found
+        print(f"kept {name}: finished in an earlier run ({os.path.join(out, name, 'cell.json')})", flush=True)
   chunking = [] if chunk_steps is None else ["--chunk-steps", str(chunk_steps)]
-  command = command or (lambda name, overrides: [
-      sys.executable, os.path.abspath(__file__), "--cell", name, json.dumps(overrides + extra), "--seeds",
-      str(seeds), "--first-seed", str(first_seed), "--eval-episodes", str(eval_episodes), "--out", out, *chunking])
+  command = command or (lambda members: [
+      sys.executable, os.path.abspath(__file__), *[a for name, o in members for a in ("--cell", name, json.dumps(o))],
+      "--seeds", str(seeds), "--first-seed", str(first_seed), "--eval-episodes", str(eval_episodes), "--out", out, *chunking])
   env = dict(os.environ)
   if parallel > 1:
     env.setdefault("XLA_PYTHON_CLIENT_MEM_FRACTION", f"{0.9 / parallel:.2f}")
   names = [name for name, _ in cells]
-  waits = {name: [s for s in SKILLS if s in names] if name in KLIMEK else [] for name in names}
+  # A member finished and the other not (a process stopped between their cell.json): the other alone, from its start.
+  units = [[c for c in g if c[0] not in kept] for g in groups]
+  units = [u for u in units if u]
+  waits = {"+".join(n for n, _ in u): [s for s in SKILLS if s in names and any(n in KLIMEK for n, _ in u)] for u in units}
   sweep = _Scheduler(command, waits, parallel, out, env)
   sweep.rows.update(kept)
   previous = signal.signal(signal.SIGTERM, lambda *_: sys.exit("error: stopped by SIGTERM"))  # runs the finally
   try:
-    sweep.run([c for c in cells if c[0] not in kept])
+    sweep.run(units)
   finally:
     sweep.kill()  # no cell outlives the sweep
     signal.signal(signal.SIGTERM, previous)
@@ -307,37 +379,39 @@ def run_cells(cells: list[tuple[str, list[str]]], extra: list[str], seeds: int, 
 
 
 class _Scheduler:
-  """run_cells' processes: `running` ({name: (process, log paths)}), the rows of those that ended well
-  ({name: row}) and the names of those that failed or could not start."""
+  """run_cells' processes, one per unit (a list of cells (name, overrides), named by its cells' names joined
+  with '+'): `running` ({unit name: (process, log paths, cell names)}), the rows of the cells that ended well
+  ({cell name: row}) and the names of the cells that failed or could not start."""
 
   def __init__(self, command, waits, parallel, out, env):
     self.command, self.waits, self.parallel, self.out, self.env = command, waits, parallel, out, env
-    self.running, self.rows, self.failed = {}, {}, []
+    self.running, self.rows, self.failed, self.finished = {}, {}, [], 0
     self.relay_s, self.relayed, self.last_relay = PROGRESS_S, {}, time.monotonic()
 
-  def run(self, cells):
+  def run(self, units):
     """Start what is ready, collect what ended, until nothing is pending or running."""
-    pending, total = list(cells), len(cells)
+    pending, total = list(units), len(units)
     while pending or self.running:
-      ready = [c for c in pending if all(s in self.rows for s in self.waits[c[0]])]
+      ready = [u for u in pending if all(s in self.rows for s in self.waits[_unit_name(u)])]
       while ready and len(self.running) < self.parallel:
-        name, overrides = ready.pop(0)
-        pending.remove((name, overrides))
-        print(f"[{total - len(pending)}/{total}] {name}: {' '.join(overrides)}", flush=True)
-        self.start(name, overrides)
+        unit = ready.pop(0)
+        pending.remove(unit)
+        for name, overrides in unit:
+          print(f"[{total - len(pending)}/{total}] {name}: {' '.join(overrides)}", flush=True)
+        self.start(unit)
       if not self.running:  # what is left waits on a cell that failed
-        self.failed += [name for name, _ in pending]
+        self.failed += [name for u in pending for name, _ in u]
         return
       time.sleep(0.2)
-      for name in [n for n, (proc, _) in self.running.items() if proc.poll() is not None]:
+      for name in [n for n, (proc, *_) in self.running.items() if proc.poll() is not None]:
         self.collect(name, total)
       if time.monotonic() - self.last_relay >= self.relay_s:
         self.relay()
 
   def relay(self):
-    """Print each running cell's latest stderr line (its progress bar, which tqdm redraws with \\r) if new."""
+    """Print each running unit's latest stderr line (its progress bar, which tqdm redraws with \\r) if new."""
     self.last_relay = time.monotonic()
-    for name, (_, logs) in self.running.items():
+    for name, (_, logs, _) in self.running.items():
       with open(logs[1], "rb") as e:
         e.seek(max(0, os.path.getsize(logs[1]) - 4096))
         lines = [x.strip() for x in e.read().decode(errors="replace").replace("\r", "\n").split("\n")]
@@ -346,27 +420,34 @@ class _Scheduler:
         self.relayed[name] = line
         print(f"  {name}: {line}", flush=True)
 
-  def start(self, name, overrides):
+  def start(self, unit):
+    name = _unit_name(unit)
     logs = [os.path.join(self.out, "logs", f"{name}.{ext}") for ext in ("out", "err")]  # files: a pipe could fill
     os.makedirs(os.path.dirname(logs[0]), exist_ok=True)
     with open(logs[0], "w") as o, open(logs[1], "w") as e:
-      proc = subprocess.Popen(self.command(name, overrides), stdout=o, stderr=e, text=True, env=self.env)
-    self.running[name] = (proc, logs)
+      proc = subprocess.Popen(self.command(unit), stdout=o, stderr=e, text=True, env=self.env)
+    self.running[name] = (proc, logs, [n for n, _ in unit])
 
   def collect(self, name, total):
-    proc, logs = self.running.pop(name)
+    proc, logs, cells = self.running.pop(name)
     with open(logs[0]) as o, open(logs[1]) as e:
       stdout, stderr = o.read(), e.read()
     if proc.returncode != 0:
-      print(f"error: cell {name} failed (exit {proc.returncode}):\n{stderr[-3000:]}", file=sys.stderr, flush=True)
-      self.failed.append(name)
+      print(f"error: {name} failed (exit {proc.returncode}):\n{stderr[-3000:]}", file=sys.stderr, flush=True)
+      self.failed += cells
       return
-    self.rows[name] = json.loads(stdout.strip().splitlines()[-1])
-    print(f"done {name} ({len(self.rows)}/{total})", flush=True)
+    rows = json.loads(stdout.strip().splitlines()[-1])
+    self.rows.update(zip(cells, rows if isinstance(rows, list) else [rows]))
+    self.finished += 1
+    print(f"done {name} ({self.finished}/{total})", flush=True)
 
   def kill(self):
-    for proc, _ in self.running.values():
+    for proc, *_ in self.running.values():
       proc.kill()
+
+
+def _unit_name(unit) -> str:
+  return "+".join(name for name, _ in unit)
 
 
 def summarize_folders(dirs: list[str], last_frac: float = 0.25) -> list[dict]:
@@ -474,14 +555,17 @@ def main(argv=None):
                  "in OUT/<cell>/partial: the same command run again continues a sweep cut by a time limit")
   p.add_argument("--summarize", nargs="+", metavar="DIR", help="train nothing: one table over the seed folders "
                  "DIR/<cell>/<seed> of these sweeps' --out folders (seeds of a cell pooled across them), to --out/summary.json")
-  p.add_argument("--cell", nargs=2, metavar=("NAME", "OVERRIDES_JSON"), help=argparse.SUPPRESS)
+  p.add_argument("--merge-bias", action="store_true", help="exp1 and exp2 at one tau train in one process as one "
+                 "vmapped program (the bias is data of the state, not of the program): twice the envs per program, "
+                 "which a GPU steps in little more time than half of them; the pair's steps/s is one figure")
+  p.add_argument("--cell", nargs=2, action="append", metavar=("NAME", "OVERRIDES_JSON"), help=argparse.SUPPRESS)
   p.add_argument("overrides", nargs="*", help="extra config overrides for every cell, e.g. envs=1024")
   args = p.parse_args(argv)
-  if args.cell:  # one cell, in its own process (spawned below)
-    row = run_cell(args.cell[0], json.loads(args.cell[1]), args.seeds, args.eval_episodes, args.out, args.first_seed,
-                   args.chunk_steps)
-    print(json.dumps(row))
-    return [row]
+  if args.cell:  # one process's cells (spawned below): one, or several that train as one program
+    rows = run_group([(name, json.loads(o)) for name, o in args.cell], args.seeds, args.eval_episodes, args.out,
+                     args.first_seed, args.chunk_steps)
+    print(json.dumps(rows))
+    return rows
   if args.summarize:
     rows = summarize_folders(args.summarize)
     return rows, report("tau_sweep_summary", rows, os.path.join(args.out, "summary.json"),
@@ -504,8 +588,9 @@ def main(argv=None):
   if args.rollout is not None:
     cells = with_rollout(cells, args.rollout, args.overrides)
   rows = run_cells(cells, extra, args.seeds, args.eval_episodes, args.out, args.parallel, args.first_seed,
-                   chunk_steps=args.chunk_steps)
-  meta = {"steps": args.steps, "overrides": args.overrides, "parallel": args.parallel, "rollout": args.rollout}
+                   chunk_steps=args.chunk_steps, merge=args.merge_bias)
+  meta = {"steps": args.steps, "overrides": args.overrides, "parallel": args.parallel, "rollout": args.rollout,
+          "merge_bias": args.merge_bias}
   path = report("tau_sweep", rows, os.path.join(args.out, "summary.json"), quick=args.quick, **meta)
   if not (args.quick or args.only):  # a part of the grid does not replace the whole grid's file
     report("tau_sweep", rows, None, **meta)

@@ -60,10 +60,12 @@ def _fake_cells(log):
   """A run_cells command whose cells log their start and end, sleep, and print a row (exit 1 if named fail*)."""
   import sys
 
-  def command(name, overrides):
+  def command(members):
+    name = "+".join(n for n, _ in members)
+    rows = [{"cell": n} for n, _ in members]
     code = (f"import json, sys, time; log = open({str(log)!r}, 'a'); log.write('start {name}\\n'); log.flush(); "
             f"time.sleep(0.4); log.write('end {name}\\n'); log.close(); "
-            f"sys.exit(1) if {name!r}.startswith('fail') else print(json.dumps({{'cell': {name!r}}}))")
+            f"sys.exit(1) if {name!r}.startswith('fail') else print(json.dumps({rows!r}))")
     return [sys.executable, "-c", code]
   return command
 
@@ -83,7 +85,7 @@ def test_sweep_runs_cells_in_parallel_and_the_klimek_manager_after_its_skills(tm
     most = max(most, len(running))
   assert most == 2  # two at once, never three
   assert events.index("start klimek") > max(events.index("end klimek_reacher"), events.index("end klimek_gripper"))
-  assert (tmp_path / "out" / "logs" / "flat_task.out").read_text().strip() == '{"cell": "flat_task"}'
+  assert (tmp_path / "out" / "logs" / "flat_task.out").read_text().strip() == '[{"cell": "flat_task"}]'
 
 
 def test_sweep_relays_each_running_cells_latest_progress_line(tmp_path, monkeypatch, capsys):
@@ -96,7 +98,7 @@ def test_sweep_relays_each_running_cells_latest_progress_line(tmp_path, monkeypa
   code = ("import sys, time; [(sys.stderr.write(f'\\rtrain {k}/3'), sys.stderr.flush(), time.sleep(0.5)) "
           "for k in range(1, 4)]; print('{\"cell\": \"a\"}')")
   monkeypatch.setattr(tau_sweep, "PROGRESS_S", 0.1)
-  rows = tau_sweep.run_cells([("a", [])], [], 1, 1, str(tmp_path / "out"), command=lambda n, o: [sys.executable, "-c", code])
+  rows = tau_sweep.run_cells([("a", [])], [], 1, 1, str(tmp_path / "out"), command=lambda m: [sys.executable, "-c", code])
   relayed = [x for x in capsys.readouterr().out.splitlines() if x.startswith("  a: ")]
   assert rows == [{"cell": "a"}]
   ks = [int(x.split()[-1].split("/")[0]) for x in relayed]
@@ -114,7 +116,7 @@ def test_sweep_names_the_cells_that_failed_and_skips_what_waits_on_them(tmp_path
   command = _fake_cells(log)
   with pytest.raises(SystemExit, match="klimek_reacher, klimek did not finish"):
     tau_sweep.run_cells(cells, [], 1, 1, str(tmp_path / "out"), parallel=3,
-                        command=lambda n, o: command("fail_reacher" if n == "klimek_reacher" else n, o))
+                        command=lambda m: command([("fail_reacher", o) if n == "klimek_reacher" else (n, o) for n, o in m]))
   text = log.read_text()
   assert "end fail_reacher" in text and "end flat_task" in text and "start klimek" not in text
 
@@ -452,3 +454,69 @@ def test_rollout_gives_every_cell_the_same_rollout_length():
     tau_sweep.with_rollout(cells, 50, [])
   with pytest.raises(SystemExit, match="--rollout and algo.windows_per_iter both set"):
     tau_sweep.with_rollout(cells, 80, ["algo.windows_per_iter=2"])
+
+
+def test_exp1_and_exp2_in_one_vmapped_program_train_as_in_their_own(tmp_path):
+  """--merge-bias's premise: the bias is data of the state, so a biased run (alpha_bias 0.5, from step 6) stacked
+  beside a plain one under the plain run's trainer ends where it ends under its own trainer, and the two differ
+  (the bias reaches the training). Equal to float rounding, not bit for bit: a batch of two runs rounds its
+  matrix products otherwise than one run alone (seen: 1e-7 in the state, 1.4e-6 in the metrics)."""
+  import dataclasses
+
+  import jax
+  import numpy as np
+
+  from benchmarks.tau_sweep import BIAS_KEYS, program_difference
+  from hrl_mjx.config import TrainConfig
+  from hrl_mjx.envs.grasp import default_config
+  from hrl_mjx.trainer import make_trainer
+  from toy_env import CountingEnv
+
+  plain = TrainConfig(tau=5, envs=2, episode_length=20, windows_per_iter=2, num_minibatches=1, total_steps=80,
+                      mode="hierarchical", worker_hidden=(8,), manager_hidden=(8,), manager_reward="blended")
+  biased = dataclasses.replace(plain, alpha_bias=0.5, bias_after=6)
+  env = CountingEnv([7.0, 0.0])
+  scene = default_config()
+  assert program_difference((plain, scene), (biased, scene)) is None
+  assert program_difference((plain, scene), (dataclasses.replace(biased, tau=10), scene)) == "tau"
+  assert program_difference((plain, scene), (biased, dataclasses.replace(scene, c1=-2.0))) == "env.c1"
+  own = [jax.jit(make_trainer(env, c).train)(jax.random.PRNGKey(3)) for c in (plain, biased)]
+  trainer = make_trainer(env, plain)
+  init = trainer.init(jax.random.PRNGKey(3))
+  states = jax.tree.map(lambda *x: jax.numpy.stack(x), init, init.replace(
+      **{k: jax.numpy.asarray(getattr(biased, k), getattr(init, k).dtype) for k in BIAS_KEYS}))
+  merged, merged_m = jax.jit(jax.vmap(trainer.train_from))(states)
+  close = lambda a, b, msg: np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-5, err_msg=msg)  # noqa: E731
+  for j, (state, metrics) in enumerate(own):
+    for (path, a), b in zip(jax.tree_util.tree_flatten_with_path(merged)[0], jax.tree.leaves(state)):
+      if np.issubdtype(np.asarray(b).dtype, np.number):
+        close(np.asarray(a)[j], np.asarray(b), f"{j} {jax.tree_util.keystr(path)}")
+    for k in metrics:
+      close(np.asarray(merged_m[k])[j], np.asarray(metrics[k]), f"{j} {k}")
+  assert not np.array_equal(np.asarray(own[0][1]["alpha_mean"]), np.asarray(own[1][1]["alpha_mean"]))
+
+
+def test_merge_bias_pairs_exp1_and_exp2_of_a_tau_in_one_process(tmp_path, capsys):
+  """run_cells(merge=True): exp1_tauT and exp2_tauT start as one process (one log), each gets its row and
+  a settings.json that names its partner; the same --out without the merge is refused before anything runs,
+  and a group whose members would compile to different programs stops in one line."""
+  from benchmarks import tau_sweep
+
+  cells = [(f"{e}_tau{t}", [f"tau={t}"]) for t in (5, 10) for e in ("exp1", "exp2")] + [("flat_task", [])]
+  assert [[n for n, _ in g] for g in tau_sweep.merged_groups(cells, True)] == [
+      ["exp1_tau5", "exp2_tau5"], ["exp1_tau10", "exp2_tau10"], ["flat_task"]]
+  assert [len(g) for g in tau_sweep.merged_groups(cells[1:], True)] == [1, 2, 1]  # exp2_tau5 has no partner
+  log, out = tmp_path / "log", tmp_path / "out"
+  rows = tau_sweep.run_cells(cells, [], 1, 1, str(out), parallel=3, command=_fake_cells(log), merge=True)
+  assert [r["cell"] for r in rows] == [n for n, _ in cells]
+  assert sorted(x for x in log.read_text().split() if x not in ("start", "end")) == sorted(
+      ["exp1_tau5+exp2_tau5", "exp1_tau10+exp2_tau10", "flat_task"] * 2)
+  assert sorted(os.listdir(out / "logs")) == sorted(f"{n}.{x}" for n in ("exp1_tau5+exp2_tau5", "exp1_tau10+exp2_tau10",
+                                                                           "flat_task") for x in ("out", "err"))
+  settings = json.loads((out / "exp2_tau10" / "settings.json").read_text())
+  assert settings["merged_with"] == ["exp1_tau10"] and "merged_with" not in json.loads((out / "flat_task" / "settings.json").read_text())
+  with pytest.raises(SystemExit, match=r"exp1_tau5 holds cell exp1_tau5 with merged_with=\['exp2_tau5'\], not None"):
+    tau_sweep.run_cells(cells, [], 1, 1, str(out), command=_fake_cells(log))
+  with pytest.raises(SystemExit, match=r"cells exp1_tau5 and exp2_tau10 cannot train as one program: they differ in tau"):
+    tau_sweep.run_group([("exp1_tau5", ["experiment=paper_exp1", "tau=5"]), ("exp2_tau10", ["experiment=paper_exp2", "tau=10"])],
+                        1, 1, str(tmp_path / "o2"))
