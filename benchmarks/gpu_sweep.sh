@@ -3,7 +3,8 @@
 # seeds' checkpoints (but for Klimek's two skills), a cut cell with OUT/<cell>/partial (its last chunk's state,
 # with --chunk-steps). Unpack them into DIR here and carry DIR: the same command then continues the sweep
 # (finished cells kept, cut ones resumed).
-# The device returns at most 8 files: six cells, logs/ and summary.json (jax_cache.tgz where one is left).
+# The device returns at most 8 files: six cells, logs/ and summary.json (jax_cache.tgz where one is left); with
+# --merge-bias a pair's first cell holds both cells' partial/ (see the parts below).
 # The carry is 64 MiB and a cut cell's partial/ is about 3.6 MB a seed: move benchmarks/results/ (37 MB, not
 # needed there) out of the working tree for the call and back after it, and carry [".whl", "$DIR"] (session 35).
 #   DIR=.gpu_sweep OUT=/path LIMIT=550 bash benchmarks/gpu_sweep.sh --seeds 3 --steps 20000000 --chunk-steps 1000000 \
@@ -26,6 +27,11 @@ for c in "$DIR"/*/; do
     klimek_reacher|klimek_gripper) tar czf "$OUT/$n.tgz" -C "$DIR" "$n" ;;
     *) tar czf "$OUT/$n.tgz" -C "$DIR" --exclude="$n/[0-9]*/checkpoints" "$n" ;;
   esac
+done
+# The device returns files of 16 MiB at most: a bigger tgz (a --merge-bias pair's partial/ of 3 seeds each is about
+# 22 MB) comes back in 15 MiB parts, NAME.tgz.00, .01, ...: unpack with `cat NAME.tgz.* | tar xz -C DIR`.
+for t in "$OUT"/*.tgz; do
+  [ "$(stat -c %s "$t")" -gt 15728640 ] && split -b 15M -d "$t" "$t." && rm "$t"
 done
 [ -f "$DIR/summary.json" ] && cp "$DIR/summary.json" "$OUT/"
 # the device returns 8 files at most: the cache only where one is left (up to five cells)
