@@ -9,6 +9,8 @@
 # needed there) out of the working tree for the call and back after it, and carry [".whl", "$DIR"] (session 35).
 #   DIR=.gpu_sweep OUT=/path LIMIT=550 bash benchmarks/gpu_sweep.sh --seeds 3 --steps 20000000 --chunk-steps 1000000 \
 #     --rollout 80 --no-baselines --parallel 3
+#   DIR=.gpu_sweep OUT=/path LIMIT=560 bash benchmarks/gpu_sweep.sh --seeds 3 --steps 20000000 --chunk-steps 1000000 \
+#     --rollout 80 --no-baselines --only exp1_tau10 exp2_tau10 --merge-bias   # one program of 6 x 512 envs (session 37)
 #   DIR=/tmp/q OUT=/tmp/o LIMIT=900 bash benchmarks/gpu_sweep.sh --quick --only exp1_tau5 --chunk-steps 640   # CPU smoke
 # JAX's compilation cache comes back as $OUT/jax_cache.tgz; unpacked here into .jax_cache/ and carried too (if it
 # fits the 64 MiB), the next call on the same kind of card loads its programs instead of compiling them again. The
