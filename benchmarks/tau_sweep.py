@@ -315,8 +315,10 @@ def merged_groups(cells: list[tuple[str, list[str]]], merge: bool) -> list[list[
   """The processes of a sweep, each a list of cells: with `merge`, exp1_tauT and exp2_tauT (both among `cells`)
   in one, at exp1_tauT's place; every other cell alone."""
   names = [name for name, _ in cells]
+
   def partner(name):
     return f"exp2_{name[5:]}" if name.startswith("exp1_") else None
+
   groups, taken = [], set()
   for name, o in cells:
     if name in taken:
@@ -365,7 +367,7 @@ def run_cells(cells: list[tuple[str, list[str]]], extra: list[str], seeds: int, 
   # A member finished and the other not (a process stopped between their cell.json): the other alone, from its start.
   units = [[c for c in g if c[0] not in kept] for g in groups]
   units = [u for u in units if u]
-  waits = {"+".join(n for n, _ in u): [s for s in SKILLS if s in names and any(n in KLIMEK for n, _ in u)] for u in units}
+  waits = {_unit_name(u): [s for s in SKILLS if s in names and any(n in KLIMEK for n, _ in u)] for u in units}
   sweep = _Scheduler(command, waits, parallel, out, env)
   sweep.rows.update(kept)
   previous = signal.signal(signal.SIGTERM, lambda *_: sys.exit("error: stopped by SIGTERM"))  # runs the finally
