@@ -202,9 +202,9 @@ def run_group(members: list[tuple[str, list[str]]], seeds: int, eval_episodes: i
   computation, evaluate each, write run folders; one row per member. Several members must compile to one
   program (they may differ only in BIAS_KEYS: exp1 and exp2 at one tau), else it exits with one line naming
   the key. A merged member trains as it would alone to float rounding, not bit for bit: a batch of more runs
-  rounds its matrix products otherwise (as --seeds does). With `chunk_steps` (env steps per seed) the training runs in chunks kept in
-  OUT/<first member>/partial (train_in_chunks), which a later call continues; it is removed once every
-  member is written."""
+  rounds its matrix products otherwise (as --seeds does). With `chunk_steps` (env steps per seed) the training
+  runs in chunks kept in OUT/<first member>/partial (train_in_chunks), which a later call continues; it is
+  removed once every member is written."""
   import shutil
 
   import jax

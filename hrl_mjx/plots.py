@@ -275,7 +275,8 @@ def _eval_lines(runs: Runs, out, ax, title: str, draw) -> Figure:
       draw(ax, run, " ".join(s for s in (label, name) if s) or None)
       drawn += 1
   if not drawn:
-    raise FileNotFoundError("no run paid by alpha has eval/alpha_trace.csv: run `python -m hrl_mjx.evaluate run_dir=RUN_DIR` first")
+    raise FileNotFoundError("no run paid by alpha has eval/alpha_trace.csv: "
+                            "run `python -m hrl_mjx.evaluate run_dir=RUN_DIR` first")
   ax.set_ylim(-0.02, 1.02)
   return _finish(fig, ax, out, legend=drawn > 1 or any(groups))
 

@@ -514,7 +514,8 @@ def test_merge_bias_pairs_exp1_and_exp2_of_a_tau_in_one_process(tmp_path, capsys
   assert sorted(os.listdir(out / "logs")) == sorted(f"{n}.{x}" for n in ("exp1_tau5+exp2_tau5", "exp1_tau10+exp2_tau10",
                                                                            "flat_task") for x in ("out", "err"))
   settings = json.loads((out / "exp2_tau10" / "settings.json").read_text())
-  assert settings["merged_with"] == ["exp1_tau10"] and "merged_with" not in json.loads((out / "flat_task" / "settings.json").read_text())
+  assert settings["merged_with"] == ["exp1_tau10"]
+  assert "merged_with" not in json.loads((out / "flat_task" / "settings.json").read_text())
   with pytest.raises(SystemExit, match=r"exp1_tau5 holds cell exp1_tau5 with merged_with=\['exp2_tau5'\], not None"):
     tau_sweep.run_cells(cells, [], 1, 1, str(out), command=_fake_cells(log))
   with pytest.raises(SystemExit, match=r"cells exp1_tau5 and exp2_tau10 cannot train as one program: they differ in tau"):
