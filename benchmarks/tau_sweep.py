@@ -196,6 +196,13 @@ def program_difference(a, b) -> str | None:
   return None
 
 
+def with_bias(state, train_cfg):
+  """`state` (a TrainState) with the bias (BIAS_KEYS) of `train_cfg`: a run of another cell under this program."""
+  import jax.numpy as jnp
+
+  return state.replace(**{k: jnp.asarray(getattr(train_cfg, k), getattr(state, k).dtype) for k in BIAS_KEYS})
+
+
 def run_group(members: list[tuple[str, list[str]]], seeds: int, eval_episodes: int, out: str, first_seed: int = 0,
               chunk_steps: int | None = None) -> list[dict]:
   """Train seeds first_seed .. first_seed + seeds - 1 of each member cell (name, overrides) in one vmapped
@@ -237,11 +244,9 @@ def run_group(members: list[tuple[str, list[str]]], seeds: int, eval_episodes: i
   # on a 2-core CPU, each waited on XLA's thread pool for chunks only the other could run, and hung (gdb).
   init = jax.jit(trainer.init)
 
-  def member_init(tc, s):  # seed s = the CLI's seed=s; the member's own bias (data of the state)
-    st = init(jax.random.PRNGKey(s))
-    return st.replace(**{k: jax.numpy.asarray(getattr(tc, k), getattr(st, k).dtype) for k in BIAS_KEYS})
   stack = lambda trees: jax.tree.map(lambda *x: jax.numpy.stack(x), *trees)  # noqa: E731
-  states = stack([member_init(tc, s) for tc, _ in builds for s in ids])  # member-major: [members * seeds]
+  # seed s = the CLI's seed=s; each member's own bias (data of the state); member-major: [members * seeds]
+  states = stack([with_bias(init(jax.random.PRNGKey(s)), tc) for tc, _ in builds for s in ids])
   if train_cfg.frozen_skills:
     skills = [{k: load_skill(skill_dir(out, k, s)).params for k in ("reacher", "gripper")} for _ in members for s in ids]
     states = states.replace(worker_params=stack(skills))

@@ -466,7 +466,7 @@ def test_exp1_and_exp2_in_one_vmapped_program_train_as_in_their_own(tmp_path):
   import jax
   import numpy as np
 
-  from benchmarks.tau_sweep import BIAS_KEYS, program_difference
+  from benchmarks.tau_sweep import program_difference, with_bias
   from hrl_mjx.config import TrainConfig
   from hrl_mjx.envs.grasp import default_config
   from hrl_mjx.trainer import make_trainer
@@ -483,8 +483,7 @@ def test_exp1_and_exp2_in_one_vmapped_program_train_as_in_their_own(tmp_path):
   own = [jax.jit(make_trainer(env, c).train)(jax.random.PRNGKey(3)) for c in (plain, biased)]
   trainer = make_trainer(env, plain)
   init = trainer.init(jax.random.PRNGKey(3))
-  states = jax.tree.map(lambda *x: jax.numpy.stack(x), init, init.replace(
-      **{k: jax.numpy.asarray(getattr(biased, k), getattr(init, k).dtype) for k in BIAS_KEYS}))
+  states = jax.tree.map(lambda *x: jax.numpy.stack(x), with_bias(init, plain), with_bias(init, biased))
   merged, merged_m = jax.jit(jax.vmap(trainer.train_from))(states)
   close = lambda a, b, msg: np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-5, err_msg=msg)  # noqa: E731
   for j, (state, metrics) in enumerate(own):
@@ -496,7 +495,7 @@ def test_exp1_and_exp2_in_one_vmapped_program_train_as_in_their_own(tmp_path):
   assert not np.array_equal(np.asarray(own[0][1]["alpha_mean"]), np.asarray(own[1][1]["alpha_mean"]))
 
 
-def test_merge_bias_pairs_exp1_and_exp2_of_a_tau_in_one_process(tmp_path, capsys):
+def test_merge_bias_pairs_exp1_and_exp2_of_a_tau_in_one_process(tmp_path):
   """run_cells(merge=True): exp1_tauT and exp2_tauT start as one process (one log), each gets its row and
   a settings.json that names its partner; the same --out without the merge is refused before anything runs,
   and a group whose members would compile to different programs stops in one line."""
