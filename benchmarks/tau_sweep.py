@@ -61,6 +61,7 @@ PROGRESS_S = 30.0  # seconds between a cell's progress-bar updates, and between 
 # Config keys that are data of the TrainState, not of the compiled program: cells that differ only in these
 # (exp1 and exp2 at one tau) can train as one vmapped program (--merge-bias).
 BIAS_KEYS = ("alpha_bias", "bias_after")
+PROGRESS_CHUNKS = 20  # a cell trained without --chunk-steps still runs in about this many scans (its bar's ticks)
 FIELDS = ("episode_return", "success_rate", "reached_rate", "grasped_rate", "lifted_rate", "alpha_start", "alpha_end")
 
 
@@ -91,9 +92,25 @@ def chunk_sizes(total: int, chunk: int | None) -> list[int]:
   return [chunk] * (total // chunk) + [total % chunk]
 
 
-def train_in_chunks(trainer, states, chunk: int | None = None, partial: str | None = None, on_iteration=None,
+def progress_chunk(total: int) -> int:
+  """Iterations per scan of a run of `total` iterations given no chunk: the largest divisor of `total` up to
+  total / PROGRESS_CHUNKS (1 at least), so that one program serves every scan and the progress bar moves."""
+  return max(c for c in range(1, max(1, total // PROGRESS_CHUNKS) + 1) if total % c == 0)
+
+
+def chunk_program(trainer, iterations: int):
+  """The jitted scan of `iterations` iterations of vmapped states that train_in_chunks runs (no host callback in it)."""
+  import jax
+
+  return jax.jit(jax.vmap(functools.partial(trainer.train_from, iterations=iterations)))
+
+
+def train_in_chunks(trainer, states, chunk: int | None = None, partial: str | None = None, on_chunk=None,
                     on_compiled=None):
-  """Train vmapped `states` to trainer.cfg.num_iterations in scans of at most `chunk` iterations.
+  """Train vmapped `states` to trainer.cfg.num_iterations in scans of at most `chunk` iterations (None:
+  progress_chunk). on_chunk(n), a host function, is called after each scan of n iterations: a progress bar's
+  tick from outside the program, since JAX's persistent cache keeps no program with a host callback in it
+  (a sweep's next call, or the next process of a cell, loads the scan instead of compiling it again).
 
   With `partial` (a folder), the states after each chunk and the metrics so far are kept there
   (an orbax checkpoint and metrics.npz), and a later call with the same folder continues from the last
@@ -113,10 +130,10 @@ def train_in_chunks(trainer, states, chunk: int | None = None, partial: str | No
     states, done = ckpt.restore(states)
     with np.load(os.path.join(partial, "metrics.npz")) as z:  # written before the checkpoint: it may hold more
       parts = [{k: z[k][:, :done] for k in z.files}]
-  first, sizes = done, chunk_sizes(total, chunk)
+  first, sizes = done, chunk_sizes(total, chunk or progress_chunk(total))
   ends = [int(e) for e in np.cumsum(sizes)]
   # From a chunk's end, the rest of the same sizes; from elsewhere (kept at another chunk size), what is left.
-  todo = sizes[ends.index(done) + 1:] if done in ends else chunk_sizes(total - done, chunk)
+  todo = sizes[ends.index(done) + 1:] if done in ends else chunk_sizes(total - done, chunk or progress_chunk(total - done))
   programs, compile_s, train_s = {}, 0.0, 0.0
 
   def joined():  # the metrics so far, {key: [seeds, iterations]}
@@ -126,8 +143,7 @@ def train_in_chunks(trainer, states, chunk: int | None = None, partial: str | No
     nonlocal compile_s
     if n not in programs:
       start = time.perf_counter()
-      programs[n] = jax.jit(jax.vmap(functools.partial(trainer.train_from, on_iteration=on_iteration, iterations=n))
-                            ).lower(states).compile()
+      programs[n] = chunk_program(trainer, n).lower(states).compile()
       compile_s += time.perf_counter() - start
       if on_compiled is not None and len(programs) == 1:
         on_compiled(done)
@@ -141,6 +157,8 @@ def train_in_chunks(trainer, states, chunk: int | None = None, partial: str | No
       train_s += time.perf_counter() - start
       parts.append(jax.device_get(metrics))
       done += n
+      if on_chunk is not None:
+        on_chunk(n)
       if ckpt is not None:  # also the last: a run cut while it is evaluated is not trained again
         tmp = os.path.join(partial, "metrics.tmp.npz")
         np.savez(tmp, **joined())
@@ -255,8 +273,8 @@ def run_group(members: list[tuple[str, list[str]]], seeds: int, eval_episodes: i
   bar = tqdm(total=train_cfg.num_iterations * per_iter * runs, unit="step", unit_scale=True, mininterval=PROGRESS_S,
              desc=f"{'+'.join(names)} (seed{'s' if seeds > 1 else ''} {', '.join(map(str, ids))})", file=sys.stderr)
 
-  def tick(i):  # once per iteration of all seeds (i is not batched)
-    bar.update(per_iter * runs)
+  def tick(n):  # after each scan of n iterations of all seeds
+    bar.update(n * per_iter * runs)
 
   def compiled(done):  # its clock (rate, time left) from here: the compile is not training
     bar.reset()
@@ -265,7 +283,6 @@ def run_group(members: list[tuple[str, list[str]]], seeds: int, eval_episodes: i
   chunk = None if chunk_steps is None else max(1, chunk_steps // per_iter)
   partial = os.path.join(out, names[0], "partial") if chunk else None
   states, metrics, compile_s, train_s, first = train_in_chunks(trainer, states, chunk, partial, tick, compiled)
-  jax.effects_barrier()  # the last ticks, which need not have run when the result is ready
   bar.close()
   # Every cell is evaluated from the paper's home starts, also the gripper skill trained near the object.
   home = trainer if env_cfg.near_start == env_cfg.held_start == 0 else make_trainer(

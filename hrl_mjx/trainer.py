@@ -231,7 +231,9 @@ def make_trainer(env: Env, cfg: TrainConfig, shard_minibatches: Callable | None 
     """`iterations` (default cfg.num_iterations) iterations in one scan: fewer train a run in chunks, each
     chunk continuing the state of the last (the learning-rate schedule still counts the whole run's updates).
     on_iteration(i), a host function, is called as iteration i of the chunk ends (jax.debug.callback; once
-    per iteration also under vmap, where i is not batched): a progress bar for a long jitted run."""
+    per iteration also under vmap, where i is not batched): a progress bar for a long jitted run. JAX's
+    persistent compilation cache keeps no program with a host callback, so each process compiles such a
+    scan again; benchmarks/tau_sweep.py ticks between shorter scans instead."""
     length = cfg.num_iterations if iterations is None else iterations
     if on_iteration is None:
       return jax.lax.scan(lambda s, _: iteration(s), ts, None, length=length)

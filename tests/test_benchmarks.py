@@ -368,9 +368,9 @@ def test_chunk_sizes_cover_the_run_with_one_program_where_they_can(total, chunk,
 
 
 def test_a_sweep_cell_cut_between_chunks_continues_to_the_state_of_an_uncut_run(tmp_path, monkeypatch):
-  """train_in_chunks: a run in one scan, and the same run in chunks of 2 iterations cut after its second
-  chunk and started again from its folder, end in the same state with the same metrics; the learning rate
-  (linear to 0) counts the whole run's updates in every chunk."""
+  """train_in_chunks: a run given no chunk (scans of progress_chunk iterations, each ticking on_chunk), and the
+  same run in chunks of 2 iterations cut after its second chunk and started again from its folder, end in the
+  same state with the same metrics; the learning rate (linear to 0) counts the whole run's updates in every chunk."""
   import jax
   import numpy as np
 
@@ -385,8 +385,9 @@ def test_a_sweep_cell_cut_between_chunks_continues_to_the_state_of_an_uncut_run(
   trainer = make_trainer(CountingEnv([7.0, 0.0]), cfg)
   assert cfg.num_iterations == 6
   states = jax.vmap(trainer.init)(jax.random.split(jax.random.PRNGKey(0), 2))
-  whole, whole_m, *_, first = train_in_chunks(trainer, states)
-  assert first == 0
+  ticks = []
+  whole, whole_m, *_, first = train_in_chunks(trainer, states, on_chunk=ticks.append)
+  assert first == 0 and ticks == [1] * 6  # 6 iterations: the largest divisor up to 6 / PROGRESS_CHUNKS, at least 1
 
   class Cut(Exception):
     pass
@@ -416,6 +417,34 @@ def test_a_sweep_cell_cut_between_chunks_continues_to_the_state_of_an_uncut_run(
   again, again_m, compile_s, train_s, first = train_in_chunks(trainer, states, 2, partial)
   assert first == 6 and compile_s == train_s == 0.0 and int(again.iteration[0]) == 6
   np.testing.assert_array_equal(again_m["episode_return"], whole_m["episode_return"])
+
+
+@pytest.mark.parametrize("total, chunk", [(489, 3), (480, 24), (6, 1), (41, 1), (40, 2)])
+def test_progress_chunk_divides_the_run_into_about_twenty_scans(total, chunk):
+  from benchmarks.tau_sweep import progress_chunk
+
+  assert progress_chunk(total) == chunk
+
+
+def test_a_sweep_scan_has_no_host_callback_so_the_persistent_cache_keeps_it():
+  """JAX writes no persistent cache entry for a program with a host callback (jax.debug.callback): the scan
+  that train_in_chunks compiles has none, the same scan ticking per iteration (train_from's on_iteration) has."""
+  import functools
+
+  import jax
+
+  from benchmarks.tau_sweep import chunk_program
+  from hrl_mjx.config import TrainConfig
+  from hrl_mjx.trainer import make_trainer
+  from toy_env import CountingEnv
+
+  cfg = TrainConfig(tau=5, envs=2, episode_length=20, windows_per_iter=2, num_minibatches=1, total_steps=40,
+                    mode="hierarchical", worker_hidden=(8,), manager_hidden=(8,))
+  trainer = make_trainer(CountingEnv([7.0, 0.0]), cfg)
+  states = jax.vmap(trainer.init)(jax.random.split(jax.random.PRNGKey(0), 2))
+  ticking = jax.jit(jax.vmap(functools.partial(trainer.train_from, on_iteration=print, iterations=2)))
+  assert "callback" in ticking.lower(states).as_text()
+  assert "callback" not in chunk_program(trainer, 2).lower(states).as_text()
 
 
 def test_a_sweep_run_again_keeps_its_finished_cells_and_refuses_other_settings(tmp_path, capsys):
