@@ -37,10 +37,23 @@ def batch_step(env):
 
 
 @pytest.fixture(scope="session")
-def trained(tmp_path_factory):
-  """A tiny CLI training run shared by the CLI and reliability tests (read-only for them, but test_resume_continues_from_latest adds 2 iterations)."""
+def trained(tmp_path_factory, worker_id):
+  """A tiny CLI training run shared, read-only, by the CLI, reliability, render, probe and skills tests (a test
+  that writes into a run copies it first). Trained once per session: pytest-xdist's workers share the parent
+  of their temporary folders, and the first worker to ask trains it there under a lock while the others wait
+  (each worker used to train its own, 40 iterations that compile and run for minutes on 2 cores)."""
+  import fcntl
+  import shutil
+
   from cli_utils import ITERS, train
 
-  run_dir = str(tmp_path_factory.mktemp("cli") / "run")
-  train(run_dir, ITERS)
-  return run_dir
+  base = tmp_path_factory.getbasetemp()
+  root = base if worker_id == "master" else base.parent
+  run_dir, done = root / "trained" / "run", root / "trained" / "done"
+  with open(root / "trained.lock", "w") as lock:
+    fcntl.flock(lock, fcntl.LOCK_EX)  # released when the file closes, also if training fails
+    if not done.exists():
+      shutil.rmtree(run_dir, ignore_errors=True)  # a worker's failed try: train it again
+      train(str(run_dir), ITERS)
+      done.touch()
+  return str(run_dir)

@@ -9,6 +9,7 @@ import os
 import pytest
 
 from benchmarks import throughput
+from cli_utils import slow
 
 
 def test_throughput_quick_compares_all_trainers(tmp_path):
@@ -196,12 +197,12 @@ def test_pad_contact_a_damped_claw_sinks_less_into_the_box_and_still_lifts_it(tm
   from benchmarks import pad_contact
 
   out = tmp_path / "pad.json"
-  fast, slow = pad_contact.main(["--engine", "mujoco", "--damping", "1", "20", "--offsets", "0", "--out", str(out)])
-  assert (fast["finger_damping"], slow["finger_damping"]) == (1.0, 20.0)
-  assert fast["contact_ms"] < slow["contact_ms"] <= 100
-  assert fast["sink_mm"] > 8 and 1 < slow["sink_mm"] < 6, (fast, slow)
-  assert fast["lift_cm"] > 4 and slow["lift_cm"] > 4
-  assert json.loads(out.read_text())["rows"] == [fast, slow]
+  fast, damped = pad_contact.main(["--engine", "mujoco", "--damping", "1", "20", "--offsets", "0", "--out", str(out)])
+  assert (fast["finger_damping"], damped["finger_damping"]) == (1.0, 20.0)
+  assert fast["contact_ms"] < damped["contact_ms"] <= 100
+  assert fast["sink_mm"] > 8 and 1 < damped["sink_mm"] < 6, (fast, damped)
+  assert fast["lift_cm"] > 4 and damped["lift_cm"] > 4
+  assert json.loads(out.read_text())["rows"] == [fast, damped]
 
 
 def test_tf32_emulation_rounds_every_dot_input_to_ten_mantissa_bits_and_only_inside_its_scope():
@@ -262,6 +263,7 @@ def _dots(jaxpr, found):
   return found
 
 
+@slow
 def test_tf32_training_rounds_networks_gradients_and_physics_but_not_a_highest_precision_physics():
   """tf32_probe --train traces the whole training iteration under the emulation: every default-precision dot
   (rollout physics, the networks and PPO's gradients) gets TF32 inputs, as on a GPU; under
@@ -292,6 +294,7 @@ def test_tf32_training_rounds_networks_gradients_and_physics_but_not_a_highest_p
   assert sum(at_default_precision(p) for p, _ in highest) > 0  # the networks' dots, forward and backward
 
 
+@slow
 def test_tf32_probe_plays_a_run_under_both_physics_and_its_float32_half_is_evaluates(trained, tmp_path):
   """tf32_probe --runs: a run's deterministic policy under float32 physics gives exactly hrl_mjx.evaluate's
   summary (same episodes and seed); under the emulated TF32 physics the same policy scores differently;
@@ -303,7 +306,7 @@ def test_tf32_probe_plays_a_run_under_both_physics_and_its_float32_half_is_evalu
 
   run = str(tmp_path / "run")
   shutil.copytree(trained, run, ignore=shutil.ignore_patterns("eval*"))
-  (latest,) = os.listdir(os.path.join(run, "checkpoints", "latest"))  # ITERS, or ITERS + 2 after the resume test
+  (latest,) = os.listdir(os.path.join(run, "checkpoints", "latest"))  # ITERS (the shared run is read-only)
   row = tf32_probe.policy_row(run, 4, 7)
   s = evaluate(run, 4, 7)
   keys = ("episode_return", "reached_rate", "grasped_rate", "lifted_rate", "success_rate")

@@ -10,8 +10,10 @@ import pytest
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "benchmarks"))
 import claw_probe  # noqa: E402
+from cli_utils import slow  # noqa: E402
 
 
+@slow
 def test_probe_closes_the_claw_and_holds_the_arm(trained, tmp_path):
   """A radius wider than the workspace turns the override on at the first step: the claw ends shut on
   nothing (the fingertip sites 1 cm apart), and holding the arm changes where the hand goes."""
@@ -74,6 +76,7 @@ def test_probe_checks_env_overrides_against_each_runs_own_config(trained, tmp_pa
   assert not (tmp_path / "x.json").exists()
 
 
+@slow
 def test_lift_override_raises_a_held_box_that_the_plain_env_leaves_down():
   """close_lift's env: from a held start (the box enclosed on the first step) the override sends the hand
   straight up, so the box rises with it; the plain env, given the same no-move actions, leaves it where it

@@ -32,19 +32,23 @@ def test_tiny_training_beats_the_random_policy_on_reach(trained):
   assert d[-10:].mean() < 0.85 * d[:5].mean(), d.round(3)
 
 
-def test_evaluate_writes_alpha_trace_and_summary(trained):
-  out = cli("hrl_mjx.evaluate", f"run_dir={trained}", "episodes=3").stdout
+def test_evaluate_writes_alpha_trace_and_summary(trained, tmp_path):
+  import shutil
+
+  run = str(tmp_path / "run")  # the shared run stays read-only
+  shutil.copytree(trained, run)
+  out = cli("hrl_mjx.evaluate", f"run_dir={run}", "episodes=3").stdout
   assert "success" in out and "reached" in out
-  rows = read_csv(os.path.join(trained, "eval", "alpha_trace.csv"))
+  rows = read_csv(os.path.join(run, "eval", "alpha_trace.csv"))
   assert list(rows[0]) == ["episode", "t", "alpha"] and len(rows) == 3 * 50
   alpha = np.array([float(r["alpha"]) for r in rows]).reshape(3, 50)
   assert np.all((alpha > 0) & (alpha < 1))
   np.testing.assert_array_equal(alpha[:, :10], alpha[:, :1].repeat(10, 1))  # tau = 10 windows
-  mean = np.loadtxt(os.path.join(trained, "eval", "alpha_mean.csv"), delimiter=",", skiprows=1)
-  assert open(os.path.join(trained, "eval", "alpha_mean.csv")).readline().strip() == "t,alpha_mean,alpha_sd"
+  mean = np.loadtxt(os.path.join(run, "eval", "alpha_mean.csv"), delimiter=",", skiprows=1)
+  assert open(os.path.join(run, "eval", "alpha_mean.csv")).readline().strip() == "t,alpha_mean,alpha_sd"
   np.testing.assert_array_equal(mean[:, 0], np.arange(50))  # over the episodes, not over the steps
   np.testing.assert_allclose(mean[:, 1:], np.stack([alpha.mean(0), alpha.std(0)], 1), atol=2e-6)
-  summary = json.load(open(os.path.join(trained, "eval", "summary.json")))
+  summary = json.load(open(os.path.join(run, "eval", "summary.json")))
   assert summary["episodes"] == 3 and 0 <= summary["success_rate"] <= 1 and summary["step"] == ITERS
   assert summary["near_start"] == 0.0  # the paper's home starts
   assert 0.01 - 1e-3 <= summary["final_finger_dist"] <= 0.09 + 1e-3  # fingertip sites: 1 cm closed, 9 cm open
@@ -79,12 +83,17 @@ def test_evaluate_can_sample_the_actions_as_training_does(trained, tmp_path):
     evaluate(run, 3, seed="abc")
 
 
-def test_resume_continues_from_latest(trained):
-  cli("hrl_mjx.train", f"resume={trained}", f"total_steps={(ITERS + 2) * STEPS_PER_ITER}")
-  rows = read_csv(os.path.join(trained, "metrics.csv"))
+def test_resume_continues_from_latest(trained, tmp_path):
+  import shutil
+
+  run = str(tmp_path / "run")  # the shared run stays read-only
+  shutil.copytree(trained, run)
+  cli("hrl_mjx.train", f"resume={run}", f"total_steps={(ITERS + 2) * STEPS_PER_ITER}")
+  rows = read_csv(os.path.join(run, "metrics.csv"))
   assert [int(r["iteration"]) for r in rows] == list(range(1, ITERS + 3))
   assert float(rows[-1]["episodes"]) == 32 * (ITERS + 2)
-  assert os.listdir(os.path.join(trained, "checkpoints", "latest")) == [str(ITERS + 2)]
+  assert os.listdir(os.path.join(run, "checkpoints", "latest")) == [str(ITERS + 2)]
+  assert len(read_csv(os.path.join(trained, "metrics.csv"))) == ITERS
 
 
 def test_multirun_one_folder_per_job_and_seeds_differ(trained, tmp_path):
