@@ -130,10 +130,11 @@ def train_in_chunks(trainer, states, chunk: int | None = None, partial: str | No
     states, done = ckpt.restore(states)
     with np.load(os.path.join(partial, "metrics.npz")) as z:  # written before the checkpoint: it may hold more
       parts = [{k: z[k][:, :done] for k in z.files}]
-  first, sizes = done, chunk_sizes(total, chunk or progress_chunk(total))
+  chunk = chunk or progress_chunk(total)
+  first, sizes = done, chunk_sizes(total, chunk)
   ends = [int(e) for e in np.cumsum(sizes)]
   # From a chunk's end, the rest of the same sizes; from elsewhere (kept at another chunk size), what is left.
-  todo = sizes[ends.index(done) + 1:] if done in ends else chunk_sizes(total - done, chunk or progress_chunk(total - done))
+  todo = sizes[ends.index(done) + 1:] if done in ends else chunk_sizes(total - done, chunk)
   programs, compile_s, train_s = {}, 0.0, 0.0
 
   def joined():  # the metrics so far, {key: [seeds, iterations]}
