@@ -100,16 +100,17 @@ def main(argv=None):
   p.add_argument("--quick", action="store_true", help="tiny sizes for a CPU smoke run")
   p.add_argument("--out", default=None)
   args = p.parse_args(argv)
-  manager_hidden = (64, 64)
-  if args.quick:  # the tests' tiny CLI config (tests/cli_utils.py TINY): its compiled iteration is cached
+  manager_hidden, rates = (64, 64), {}
+  if args.quick:  # the tests' tiny CLI config (tests/cli_utils.py TINY): its compiled init and iteration are
+    # cached (init holds the learning rates, as optax keeps them in the optimiser state)
     args.envs, args.tau, args.windows, args.hidden, args.iters, args.episode_length = [32], 10, 5, [64, 64], 1, 50
-    args.minibatches, args.epochs, manager_hidden = 4, 4, (16,)
+    args.minibatches, args.epochs, manager_hidden, rates = 4, 4, (16,), {"lr": 5e-4, "manager_lr": 1e-3}
   env = GraspEnv(episode_length=args.episode_length)
   rows = []
   for n in args.envs:
     cfg = TrainConfig(envs=n, tau=args.tau, windows_per_iter=args.windows, num_minibatches=args.minibatches,
                       epochs=args.epochs, worker_hidden=tuple(args.hidden), manager_hidden=manager_hidden,
-                      episode_length=args.episode_length)
+                      episode_length=args.episode_length, **rates)
     found = {}
     if "raw" not in args.skip:
       raw = env_measure(env, n, args.tau * args.windows)

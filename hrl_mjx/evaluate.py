@@ -10,6 +10,7 @@ the best checkpoint. Each kind has its own folder: eval/, eval_sampled/, eval_be
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import os
 import sys
@@ -50,6 +51,24 @@ def run_configs(run_dir: str, checkpoint: str = "latest", near_start: float | No
   return train_cfg, env_cfg
 
 
+@functools.lru_cache(maxsize=8)
+def _cached_trainer(env_cls, env_cfg, train_cfg):
+  from hrl_mjx.trainer import make_trainer
+
+  return make_trainer(env_cls(env_cfg), train_cfg)
+
+
+def _trainer(env_cls, env_cfg, train_cfg):
+  """The trainer of these configs, one per process: evaluate() and render() called again on a run of the same
+  configs reuse the traces of its jitted functions (tracing the episodes alone takes 10 s and more on CPU).
+  Frozen skills are read from their run folders anew each time."""
+  if train_cfg.frozen_skills:
+    from hrl_mjx.trainer import make_trainer
+
+    return make_trainer(env_cls(env_cfg), train_cfg)
+  return _cached_trainer(env_cls, env_cfg, train_cfg)
+
+
 def load_run(run_dir: str, checkpoint: str = "latest", near_start: float | None = 0.0, env_cls=None,
              env_overrides: dict | None = None):
   """(trainer, state, step): the run's trainer, rebuilt from its config.yaml, and its checkpoint.
@@ -70,10 +89,9 @@ def load_run(run_dir: str, checkpoint: str = "latest", near_start: float | None 
 
   from hrl_mjx.checkpoint import Checkpointer
   from hrl_mjx.envs import GraspEnv
-  from hrl_mjx.trainer import make_trainer
 
   enable_compilation_cache()
-  trainer = make_trainer((env_cls or GraspEnv)(env_cfg), train_cfg)
+  trainer = _trainer(env_cls or GraspEnv, env_cfg, train_cfg)
   ckpt = Checkpointer(run_dir)
   state, step = ckpt.restore(jax.eval_shape(trainer.init, jax.random.PRNGKey(train_cfg.seed)), which=checkpoint)
   ckpt.close()
@@ -150,11 +168,12 @@ def evaluate(run_dir: str, episodes: int = 16, seed: int = 12345, checkpoint: st
   check_run(run_dir, checkpoint)
 
   import jax
+  import jax.numpy as jnp
   import numpy as np
 
   trainer, state, step = load_run(run_dir, checkpoint, near_start)
-  run = jax.jit(trainer.evaluate, static_argnums=(2, 3, 4))
-  wb, _ = run(state, jax.random.PRNGKey(seed), episodes, False, sample)
+  run = jax.jit(trainer.evaluate, static_argnums=(2, 3))  # sample traced: one program for both kinds
+  wb, _ = run(state, jax.random.PRNGKey(seed), episodes, False, jnp.asarray(sample))
   summary = {"run_dir": os.path.abspath(run_dir), "checkpoint": checkpoint, "step": int(step),
              "near_start": trainer.env.config.near_start, "held_start": trainer.env.config.held_start,
              "sampled": sample}

@@ -8,7 +8,7 @@ and it is reset at the next window boundary.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Callable
 
 import jax
 import jax.numpy as jnp
@@ -88,6 +88,14 @@ def init_runner(env: Env, cfg: TrainConfig, key: jax.Array) -> Runner:
                 jnp.zeros((cfg.envs, len(EPISODE_FLAGS))), zeros, zeros)
 
 
+def _pick(deterministic, mode: Callable, sample: Callable):
+  """mode() if deterministic else sample(). A Python bool traces one of them; a traced bool traces both and
+  selects, so that deterministic and sampled episodes are one compiled program (hrl_mjx.evaluate)."""
+  if isinstance(deterministic, bool):
+    return mode() if deterministic else sample()
+  return jnp.where(deterministic, mode(), sample())
+
+
 def make_rollout(env: Env, cfg: TrainConfig, worker: Level, manager: Level | None):
   """rollout(worker_params, manager_params, normalizer, runner, key, deterministic, windows, ...)."""
   num_envs = cfg.envs
@@ -111,7 +119,8 @@ def make_rollout(env: Env, cfg: TrainConfig, worker: Level, manager: Level | Non
 
   def rollout(worker_params, manager_params, normalizer, runner: Runner, key, deterministic=False,
               windows: int = cfg.windows_per_iter, record_physics: bool = False, bias=None):
-    """record_physics adds info["qpos"], info["qvel"] (the state each step reached) for rendering.
+    """deterministic: the policies' modes instead of draws; a Python bool, or a traced one (see _pick).
+    record_physics adds info["qpos"], info["qvel"] (the state each step reached) for rendering.
 
     bias: (b, N) of section 4 as traced scalars (TrainState.alpha_bias, .bias_after), or None for the
     config's constants.
@@ -125,7 +134,7 @@ def make_rollout(env: Env, cfg: TrainConfig, worker: Level, manager: Level | Non
       # Frozen skills normalise the observation with their own statistics.
       obs = state.obs if cfg.frozen_skills else normalize(cfg, normalizer, state.obs)
       dist = worker.dist(worker_params, worker_input(cfg, obs, alpha))
-      action = worker.mode(dist) if deterministic else worker.sample(key, dist)
+      action = _pick(deterministic, lambda: worker.mode(dist), lambda: worker.sample(key, dist))
       log_prob = worker.log_prob(action, dist)
       nstate = tree_where(active, jax.vmap(env.step)(state, action), state)
       r_task = nstate.reward
@@ -165,7 +174,7 @@ def make_rollout(env: Env, cfg: TrainConfig, worker: Level, manager: Level | Non
       obs = r.env_state.obs
       if cfg.hierarchical:
         dist = manager.dist(manager_params, normalize(cfg, normalizer, obs))
-        alpha_raw = manager.mode(dist) if deterministic else manager.sample(k_manager, dist)
+        alpha_raw = _pick(deterministic, lambda: manager.mode(dist), lambda: manager.sample(k_manager, dist))
         log_prob = manager.log_prob(alpha_raw, dist)
         alpha = rewards.biased_alpha(alpha_raw, r.t, bias_after, alpha_bias)  # b = 0: alpha itself
       else:

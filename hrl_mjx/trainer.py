@@ -212,7 +212,8 @@ def make_trainer(env: Env, cfg: TrainConfig, shard_minibatches: Callable | None 
   def evaluate(ts: TrainState, key, num_envs: int, physics: bool = False, sample: bool = False):
     """Deterministic episodes (policy means) from fresh resets: [episode_length, num_envs] batch.
 
-    sample=True draws both levels' actions from their distributions instead, as training does.
+    sample=True draws both levels' actions from their distributions instead, as training does. A traced bool
+    (jit without sample in static_argnums) compiles one program for both kinds, the results unchanged.
 
     physics=True also returns the physics trajectory, info["qpos"] and info["qvel"] of the state
     each step reached, for rendering (hrl_mjx.render); training never records it.
@@ -220,10 +221,15 @@ def make_trainer(env: Env, cfg: TrainConfig, shard_minibatches: Callable | None 
     ecfg = dataclasses.replace(cfg, envs=num_envs)
     erollout = make_rollout(env, ecfg, worker, manager)
     # Sampled actions get a key of their own (deterministic episodes keep the one key they always used).
-    k_reset, k_act = jax.random.split(key) if sample else (key, key)
+    if isinstance(sample, bool):
+      k_reset, k_act = jax.random.split(key) if sample else (key, key)
+      deterministic = not sample
+    else:
+      k_reset, k_act = jnp.where(sample, jax.random.split(key), jnp.stack([key, key]))
+      deterministic = jnp.logical_not(sample)
     runner = init_runner(env, ecfg, k_reset)
     _, wb, mb = erollout(ts.worker_params, ts.manager_params, ts.normalizer, runner, k_act,
-                         deterministic=not sample, windows=cfg.episode_length // cfg.tau, record_physics=physics,
+                         deterministic=deterministic, windows=cfg.episode_length // cfg.tau, record_physics=physics,
                          bias=(ts.alpha_bias, ts.bias_after))
     return wb, mb
 

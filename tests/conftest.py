@@ -20,6 +20,19 @@ from hrl_mjx.envs import GraspEnv  # noqa: E402
 
 BATCH = 8  # envs in the shared batched functions
 
+# The order pytest-xdist hands the files out in (addopts: --dist loadfile --no-loadscope-reorder), longest first
+# so that the two workers end together; the first worker starts on test_cli, whose `trained` run compiles the
+# tests' TINY iteration, while the second starts on test_env, which needs none of it. The files after them
+# train TINY too (throughput --quick, the notebooks, the 1-device distributed run) and find it in the
+# persistent cache. Files not named here go last, in pytest's order.
+FILE_ORDER = ["test_cli.py", "test_env.py", "test_benchmarks.py", "test_notebooks.py", "test_reliability.py",
+              "test_distributed.py", "test_render.py", "test_rollout.py", "test_skills.py", "test_claw_probe.py"]
+
+
+def pytest_collection_modifyitems(items):
+  rank = {name: i for i, name in enumerate(FILE_ORDER)}
+  items.sort(key=lambda item: rank.get(item.path.name, len(FILE_ORDER)))  # stable: a file's tests keep their order
+
 
 @pytest.fixture(scope="session")
 def env():

@@ -29,6 +29,25 @@ def test_throughput_quick_compares_all_trainers(tmp_path):
   assert record["benchmark"] == "throughput" and record["rows"] == rows and record["device"]
 
 
+def test_throughput_quick_trains_the_tests_tiny_cli_config(tmp_path, monkeypatch):
+  """--quick trains the CLI's TINY configs (tests/cli_utils.py) but for the run's length, so its init and iteration
+  are the programs of the CLI tests' shared run (conftest's FILE_ORDER runs that first) and the suite compiles
+  them once; a TINY or --quick change that parts them costs the suite minutes of compiling on 2 cores."""
+  import dataclasses
+
+  from cli_utils import TINY
+  from hrl_mjx.train import build_configs, compose
+
+  seen = []
+  monkeypatch.setattr(throughput, "measure_ours", lambda env, cfg, iters: seen.append((env, cfg)) or
+                      {"compile_s": 0.0, "iter_s": 1.0, "steps_per_s": 1.0, "repeat_max_diff": 0.0})
+  throughput.main(["--quick", "--skip", "raw", "flat", "brax", "--out", str(tmp_path / "t.json")])
+  train_cfg, env_cfg = build_configs(compose(TINY))
+  (env, cfg), = seen
+  assert env.config == env_cfg
+  assert dataclasses.replace(cfg, total_steps=train_cfg.total_steps, checkpoint_every=train_cfg.checkpoint_every) == train_cfg
+
+
 def test_max_difference_sees_one_changed_leaf():
   import jax
   import jax.numpy as jnp

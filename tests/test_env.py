@@ -123,6 +123,10 @@ def test_only_pads_object_and_table_can_touch(env, rollout):
   assert set(pairs.ravel()) <= allowed
   names = {tuple(sorted(m.geom(int(g)).name for g in p)) for p in pairs}
   assert ("pad1", "pad2") not in names and ("object", "table") in names
+  # The pad contacts the env found when it was built (from collision's list alone) are those of a stepped state.
+  for pad, ids in zip(("pad1", "pad2"), env._pad_contacts):
+    want = sorted((m.geom(pad).id, m.geom("object").id))
+    assert list(ids) == [i for i, p in enumerate(pairs) if sorted(p) == want] and len(ids) > 0
   arm = [i for i in range(m.ngeom) if i not in allowed]
   assert np.all(m.geom_contype[arm] == 0) and np.all(m.geom_conaffinity[arm] == 0)
 
@@ -201,12 +205,15 @@ def test_cartesian_actions_move_the_hand_and_grasp():
 def test_move_and_wall_costs_charge_every_reward():
   """move_cost: r_reacher, r_gripper and the task reward each lose move_cost * |xyz move|^2, the move
   clipped to [-1, 1] as the env carries it out; the claw command is free; the physics is unchanged.
-  wall_cost charges only what the workspace clips off the move."""
+  wall_cost charges only what the workspace clips off the move. (One env carries both costs: one
+  compile fewer; the wall's share is zero where nothing is clipped.)"""
   kw = dict(action_mode="cartesian", hand_step=0.01, grip_grasp=1.5, grip_lift=3.0)  # the cartesian test's step
-  free, costly = GraspEnv(**kw), GraspEnv(**kw, move_cost=0.1)
+  free, costly = GraspEnv(**kw), GraspEnv(**kw, move_cost=0.1, wall_cost=0.5)
+  free_step, costly_step = jax.jit(jax.vmap(free.step)), jax.jit(jax.vmap(costly.step))
   state = jax.jit(jax.vmap(free.reset))(jax.random.split(jax.random.PRNGKey(6), 4))
   action = jnp.array([[0.5, 0.0, -3.0, 1.0], [0.0, 0.0, 0.0, -1.0], [1.0, 1.0, 1.0, 0.0], [-0.2, 0.1, 0.0, 1.0]])
-  a, b = jax.jit(jax.vmap(free.step))(state, action), jax.jit(jax.vmap(costly.step))(state, action)
+  a, b = free_step(state, action), costly_step(state, action)
+  assert np.all(np.asarray(a.info["hand_target"][:, 2]) > WORKSPACE_LO[2] + 0.02)  # no move here reaches a wall
   cost = 0.1 * np.sum(np.clip(np.asarray(action[:, :3]), -1, 1) ** 2, axis=1)
   np.testing.assert_allclose(np.asarray(a.reward) - np.asarray(b.reward), cost, rtol=1e-5, atol=1e-6)
   np.testing.assert_allclose(np.asarray(a.info["subtask_rewards"] - b.info["subtask_rewards"]),
@@ -216,45 +223,53 @@ def test_move_and_wall_costs_charge_every_reward():
     GraspConfig(move_cost=0.1)
   # wall_cost: only the part of the move that the workspace clips away, in hand steps. Env 0's target
   # sits 2 mm above the workspace floor: of its 1 cm move down (-3, clipped to -1), 8 mm are clipped.
-  walled = GraspEnv(**kw, wall_cost=0.5)
   target = state.info["hand_target"].at[0, 2].set(WORKSPACE_LO[2] + 0.002)
   low = state.replace(info=state.info | {"hand_target": target})
-  a, c = jax.jit(jax.vmap(free.step))(low, action), jax.jit(jax.vmap(walled.step))(low, action)
-  np.testing.assert_allclose(np.asarray(a.reward - c.reward), [0.5 * 0.8 ** 2, 0, 0, 0], atol=1e-5)
-  np.testing.assert_allclose(np.asarray(a.info["subtask_rewards"] - c.info["subtask_rewards"])[0], [0.32, 0.32], atol=1e-5)
+  a, c = free_step(low, action), costly_step(low, action)
+  wall = np.array([0.5 * 0.8 ** 2, 0, 0, 0])
+  np.testing.assert_allclose(np.asarray(a.reward - c.reward), cost + wall, atol=1e-5)
+  np.testing.assert_allclose(np.asarray(a.info["subtask_rewards"] - c.info["subtask_rewards"]),
+                             np.stack([cost + wall] * 2, 1), atol=1e-5)
 
 
-def test_near_start_puts_the_open_claw_above_the_object():
-  """near_start=0.4, a start-state curriculum: 40 % of the episodes start with the hand near_height above
-  the object's centre up to near_noise per coordinate (the gripper skill's pre-training starts, at
-  near_start=1), the rest at home as in the paper; the claw open and the object at rest in its region."""
-  cfg = GraspConfig(near_start=0.4, near_height=0.06, near_noise=0.02)
+@pytest.fixture(scope="module")
+def starts():
+  """The three kinds of start in one batch: near_start=0.3 and held_start=0.4 beside home starts, with the
+  cartesian test's step (one env, one reset compiled for the near, held and contact-flag tests)."""
+  cfg = GraspConfig(action_mode="cartesian", hand_step=0.01, grip_grasp=1.5, grip_lift=3.0,
+                    near_start=0.3, held_start=0.4, held_height=0.06)
   env = GraspEnv(cfg)
-  state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(3), 256))
+  keys = jax.random.split(jax.random.PRNGKey(4), 128)
+  return cfg, env, keys, jax.jit(jax.vmap(env.reset))(keys)
+
+
+def test_near_start_puts_the_open_claw_above_the_object(starts):
+  """near_start, a start-state curriculum: that share of the episodes starts with the hand near_height above
+  the object's centre up to near_noise per coordinate (the gripper skill's pre-training starts, at
+  near_start=1), the claw open and the object at rest in its region; home starts as in the paper."""
+  cfg, env, _, state = starts
   xpos = np.asarray(state.pipeline_state.site_xpos)
   hand, obj = xpos[:, env.mj_model.site("hand").id], xpos[:, env.mj_model.site("object").id]
   d = np.linalg.norm(hand - obj, axis=-1)
-  near = d < cfg.near_height + 2 * cfg.near_noise
-  assert 0.3 < near.mean() < 0.5 and np.all(d[~near] >= cfg.min_start_dist - 1e-6)
+  held = np.asarray(state.metrics["grasped"]) == 1.0
+  near = ~held & (d < cfg.near_height + 2 * cfg.near_noise)
+  assert 0.2 < near.mean() < 0.4 and np.all(d[~near & ~held] >= cfg.min_start_dist - 1e-6)
   offset = (hand - obj)[near]
   assert np.all(np.abs(offset[:, :2]) <= cfg.near_noise + 2e-3)
   assert np.all(np.abs(offset[:, 2] - cfg.near_height) <= cfg.near_noise + 2e-3)
   assert offset[:, :2].std(0).min() > 0.005, "the start must vary around the object"
   assert np.all((obj[:, 0] >= cfg.object_x[0]) & (obj[:, 0] <= cfg.object_x[1]))
-  assert np.all(np.abs(obj[:, 2] - env._obj_rest_z) < 1e-6)
-  np.testing.assert_allclose(state.metrics["finger_dist"], env._open_width, atol=1e-4)
+  assert np.all(np.abs(obj[~held, 2] - env._obj_rest_z) < 1e-6)
+  np.testing.assert_allclose(state.metrics["finger_dist"][~held], env._open_width, atol=1e-4)
 
 
-def test_held_start_puts_the_object_between_the_closed_pads():
+def test_held_start_puts_the_object_between_the_closed_pads(starts):
   """held_start=0.4 beside near_start=0.3, a reverse curriculum for the lift: 40 % of the episodes
   start with the object lifted 1 cm to held_height, the hand at its centre and both pads on it; held
   this way it stays up with the claw closed and falls when the claw opens. The three kinds of start
   are disjoint (one uniform draw decides)."""
-  cfg = GraspConfig(action_mode="cartesian", hand_step=0.01, grip_grasp=1.5, grip_lift=3.0,  # the step of
-                    near_start=0.3, held_start=0.4, held_height=0.06)  # the cartesian test: one compile
-  env = GraspEnv(cfg)
-  n = 128
-  state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(4), n))
+  cfg, env, _, state = starts
+  n = state.obs.shape[0]
   m = {k: np.asarray(v) for k, v in state.metrics.items()}
   held = m["grasped"] == 1.0
   near = ~held & (m["hand_object_dist"] < cfg.near_height + 2 * cfg.near_noise)
@@ -279,21 +294,18 @@ def test_held_start_puts_the_object_between_the_closed_pads():
   assert np.all(opened["grasped"] == 0.0) and np.all(opened["object_height"] < 0.002)
 
 
-def test_obs_contact_appends_each_pads_contact_flag():
+def test_obs_contact_appends_each_pads_contact_flag(starts):
   """env.obs_contact: two flags after the rest of the observation, 1 where a pad touches the object. A
-  held start touches with both pads, a home start with neither; the rest of the observation is the
-  one the env gives without the key (same starts)."""
-  keys = jax.random.split(jax.random.PRNGKey(4), 32)
-  obs = {}
-  for flag in (False, True):
-    env = GraspEnv(GraspConfig(action_mode="cartesian", held_start=0.5, obs_contact=flag))
-    state = jax.jit(jax.vmap(env.reset))(keys)
-    obs[flag] = np.asarray(state.obs)
-    assert obs[flag].shape == (32, env.observation_size)
+  held start touches with both pads, a near or home start with neither; the rest of the observation is
+  the one the env gives without the key (same starts)."""
+  cfg, _, keys, plain = starts
+  env = GraspEnv(dataclasses.replace(cfg, obs_contact=True))
+  state = jax.jit(jax.vmap(env.reset))(keys)
+  assert state.obs.shape == (len(keys), env.observation_size) and env.observation_size == plain.obs.shape[1] + 2
   held = np.asarray(state.metrics["grasped"]) == 1.0
-  assert 0 < held.sum() < 32
-  np.testing.assert_array_equal(obs[True][:, :-2], obs[False])
-  np.testing.assert_array_equal(obs[True][:, -2:], np.repeat(held[:, None], 2, 1).astype(np.float32))
+  assert 0 < held.sum() < len(keys)
+  np.testing.assert_array_equal(state.obs[:, :-2], plain.obs)
+  np.testing.assert_array_equal(state.obs[:, -2:], np.repeat(held[:, None], 2, 1).astype(np.float32))
 
 
 @pytest.mark.parametrize("key, value", [("c1", 0.5), ("c2", -1.0), ("c3", 0.0), ("episode_length", 0),

@@ -94,6 +94,25 @@ def test_plain_and_biased_runs_share_one_program():
   assert texts[0] == texts[1]
 
 
+def test_evaluate_with_a_traced_sample_flag_plays_both_kinds_of_episode_as_the_static_flag_does():
+  """hrl_mjx.evaluate passes `sample` traced, so deterministic and sampled evaluations are one program: each
+  value must give exactly the episodes of its own static program (modes, or draws with the split key)."""
+  env = CountingEnv([0.0, 0.0])
+  cfg = TrainConfig(tau=TAU, envs=2, episode_length=20, windows_per_iter=2, num_minibatches=1, mode="hierarchical",
+                    worker_hidden=(8,), manager_hidden=(8,))
+  trainer = make_trainer(env, cfg)
+  ts, key = trainer.init(jax.random.PRNGKey(0)), jax.random.PRNGKey(3)
+  static = jax.jit(trainer.evaluate, static_argnums=(2, 3, 4))
+  traced = jax.jit(trainer.evaluate, static_argnums=(2, 3))
+  runs = {}
+  for sample in (False, True):
+    a, b = static(ts, key, 3, False, sample), traced(ts, key, 3, False, jnp.asarray(sample))
+    for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)):
+      np.testing.assert_array_equal(x, y)
+    runs[sample] = a
+  assert np.abs(np.asarray(runs[True][0].alpha) - np.asarray(runs[False][0].alpha)).max() > 1e-3  # draws differ
+
+
 def test_obs_std_floor_and_clip():
   """obs_std_min floors the normaliser's std; obs_clip bounds what the networks see; obs_abs_max
   reports the unclipped extreme (features 2 and 3 are constants: std 0 before the floor)."""

@@ -194,6 +194,9 @@ def _yaw_quat(yaw: jnp.ndarray) -> jnp.ndarray:
   return jnp.array([jnp.cos(yaw / 2), 0.0, 0.0, jnp.sin(yaw / 2)])
 
 
+_contact_geoms = jax.jit(lambda m, d: mjx.collision(m, d)._impl.contact.geom)  # see GraspEnv.__init__
+
+
 class GraspEnv(Env):
   """Reach-and-grip with the arm-claw scene (paper 5.1), following brax's Env API.
 
@@ -229,9 +232,10 @@ class GraspEnv(Env):
     self._ctrl_lo = jnp.asarray(m.actuator_ctrlrange[:, 0])
     self._ctrl_hi = jnp.asarray(m.actuator_ctrlrange[:, 1])
     self._home = jnp.concatenate([arm_ik(jnp.asarray(self.config.home_hand)), jnp.full(2, FINGER_OPEN)])
-    # MJX keeps a fixed list of candidate contacts; find those between each pad and the object.
-    data = jax.jit(mjx.forward)(self.mjx_model, mjx.make_data(self.mjx_model))
-    geoms = np.asarray(data._impl.contact.geom)
+    # MJX keeps a fixed list of candidate contacts; find those between each pad and the object. The list
+    # is fixed when mjx.collision is traced: a program returning only it keeps none of the collision maths
+    # and compiles in a second, where a whole mjx.forward took half a minute on CPU for each new model.
+    geoms = np.asarray(_contact_geoms(self.mjx_model, mjx.make_data(self.mjx_model)))
     obj, pads = m.geom("object").id, (m.geom("pad1").id, m.geom("pad2").id)
     self._pad_contacts = [np.flatnonzero(np.all(np.sort(geoms, axis=1) == sorted((p, obj)), axis=1)) for p in pads]
     if any(len(ids) == 0 for ids in self._pad_contacts):
