@@ -255,6 +255,11 @@ class GraspEnv(Env):
     # Held starts: the finger opening at which each pad's surface is 1 mm inside the object's face.
     pad = m.geom("pad1")
     self._held_finger = float(m.geom("object").size[1] - abs(pad.pos[1]) + pad.size[0] - 1e-3)
+    # Jitted, so that the programs of a process that hold the env (init, the iteration, evaluation) trace each of
+    # them once: JAX keeps the trace of a jitted function and, under vmap, its batched form. Tracing MJX's Python is
+    # seconds apiece on CPU; with this a warm-cache TINY run starts in 29 s instead of 41 s, the programs as before.
+    self.reset = jax.jit(self.reset)
+    self.step = jax.jit(self.step)
 
   # --- brax Env API -------------------------------------------------------------------------
 
