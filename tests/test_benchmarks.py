@@ -48,6 +48,30 @@ def test_throughput_quick_trains_the_tests_tiny_cli_config(tmp_path, monkeypatch
   assert dataclasses.replace(cfg, total_steps=train_cfg.total_steps, checkpoint_every=train_cfg.checkpoint_every) == train_cfg
 
 
+def test_compile_log_sums_each_tests_compiles_traces_and_lowerings(tmp_path, capsys):
+  """benchmarks/compile_log.py reads the lines compile_log_site/sitecustomize.py writes (time, pid, test, JAX's
+  message) and sums them per test, phase (call/setup) folded in; other records are left out."""
+  from benchmarks import compile_log
+
+  lines = [
+      ("1.0", "7", "tests/a.py::t (setup)", "Finished tracing + transforming iteration for pjit in 2.5 sec"),
+      ("1.1", "7", "tests/a.py::t (call)", "Finished jaxpr to MLIR module conversion jit(iteration) in 1.25 sec"),
+      ("1.2", "7", "tests/a.py::t (call)", "Finished XLA compilation of jit(iteration) in 30.5 sec"),
+      ("1.3", "8", "tests/b.py::u (call)", "Persistent compilation cache hit for 'jit_iteration'"),
+      ("1.4", "8", "tests/b.py::u (call)", "Finished XLA compilation of jit(step) in 1e-2 sec"),
+      ("1.5", "8", "-", "Compiling jit(step) with global shapes and types"),
+  ]
+  log = tmp_path / "c.tsv"
+  log.write_text("".join("\t".join(f) + "\n" for f in lines) + "a line cut short\n")
+  rows = compile_log.main([str(log), "--out", str(tmp_path / "c.json")])
+  by = {r["test"]: r for r in rows}
+  assert set(by) == {"tests/a.py::t", "tests/b.py::u"}
+  assert (by["tests/a.py::t"]["compile_s"], by["tests/a.py::t"]["trace_s"], by["tests/a.py::t"]["lower_s"]) == (30.5, 2.5, 1.2)
+  assert by["tests/a.py::t"]["total_s"] == 34.2 and by["tests/b.py::u"]["cache_hits"] == 1
+  record = json.loads((tmp_path / "c.json").read_text())
+  assert record["processes"] == 2 and [c["program"] for c in record["compiles"]] == ["jit(iteration)"]
+
+
 def test_max_difference_sees_one_changed_leaf():
   import jax
   import jax.numpy as jnp
