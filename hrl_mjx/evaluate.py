@@ -62,11 +62,8 @@ def _trainer(env_cls, env_cfg, train_cfg):
   """The trainer of these configs, one per process: evaluate() and render() called again on a run of the same
   configs reuse the traces of its jitted functions (tracing the episodes alone takes 10 s and more on CPU).
   Frozen skills are read from their run folders anew each time."""
-  if train_cfg.frozen_skills:
-    from hrl_mjx.trainer import make_trainer
-
-    return make_trainer(env_cls(env_cfg), train_cfg)
-  return _cached_trainer(env_cls, env_cfg, train_cfg)
+  build = _cached_trainer.__wrapped__ if train_cfg.frozen_skills else _cached_trainer
+  return build(env_cls, env_cfg, train_cfg)
 
 
 def load_run(run_dir: str, checkpoint: str = "latest", near_start: float | None = 0.0, env_cls=None,
