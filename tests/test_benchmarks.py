@@ -48,7 +48,7 @@ def test_throughput_quick_trains_the_tests_tiny_cli_config(tmp_path, monkeypatch
   assert dataclasses.replace(cfg, total_steps=train_cfg.total_steps, checkpoint_every=train_cfg.checkpoint_every) == train_cfg
 
 
-def test_compile_log_sums_each_tests_compiles_traces_and_lowerings(tmp_path, capsys):
+def test_compile_log_sums_each_tests_compiles_traces_and_lowerings(tmp_path):
   """benchmarks/compile_log.py reads the lines compile_log_site/sitecustomize.py writes (time, pid, test, JAX's
   message) and sums them per test, phase (call/setup) folded in; other records are left out."""
   from benchmarks import compile_log
