@@ -261,7 +261,7 @@ def run_group(members: list[tuple[str, list[str]]], seeds: int, eval_episodes: i
   ids = range(first_seed, first_seed + seeds)
   # One seed at a time: a vmapped init runs batched QRs (the orthogonal initialiser) whose LAPACK kernels,
   # on a 2-core CPU, each waited on XLA's thread pool for chunks only the other could run, and hung (gdb).
-  init = jax.jit(trainer.init)
+  init = trainer.init  # outside jit: its costly part (trainer.start) is one program for exp1 and exp2
 
   stack = lambda trees: jax.tree.map(lambda *x: jax.numpy.stack(x), *trees)  # noqa: E731
   # seed s = the CLI's seed=s; each member's own bias (data of the state); member-major: [members * seeds]

@@ -42,7 +42,7 @@ def measure_ours(env, cfg: TrainConfig, iters: int) -> dict:
   1 + iters iterations again from the same seed, in the same process: `repeat_max_diff` is the largest
   difference between the two final states (params, optimisers, normaliser, envs, RNG), 0 if bit for bit."""
   trainer = make_trainer(env, cfg)
-  init = jax.jit(trainer.init)
+  init = trainer.init  # outside jit, as train.run calls it: the CLI's cached programs
   state = init(jax.random.PRNGKey(0))
   iteration = jax.jit(trainer.iteration, donate_argnums=0)
   (state, _), first = timed(iteration, state)

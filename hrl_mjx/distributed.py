@@ -100,13 +100,14 @@ class DataParallel:
 def data_parallel(env: Env, cfg: TrainConfig, devices: list) -> DataParallel:
   if len(devices) == 1 and jax.process_count() == 1:
     trainer = make_trainer(env, cfg)  # devices[0] is jax's default device
-    return DataParallel(trainer, None, jax.jit(trainer.init), jax.jit(trainer.iteration, donate_argnums=0))
-  plain_init = jax.jit(make_trainer(env, cfg).init)
+    return DataParallel(trainer, None, trainer.init, jax.jit(trainer.iteration, donate_argnums=0))
+  plain_init = make_trainer(env, cfg).init
   placement = make_placement(devices, jax.eval_shape(plain_init, jax.random.PRNGKey(0)))
   trainer = make_trainer(env, cfg, minibatch_sharder(placement))
 
   def init(key):
-    # The single-device init, then placed: one compiled init (and cache entry) for any device count.
+    # The single-device init, then placed (JAX keys its cache on the device count: a process of another count
+    # compiles its own).
     return place(jax.device_get(plain_init(key)), placement.state)
 
   iteration = jax.jit(trainer.iteration, in_shardings=(placement.state,),

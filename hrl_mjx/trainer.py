@@ -160,14 +160,21 @@ def make_trainer(env: Env, cfg: TrainConfig, shard_minibatches: Callable | None 
   manager_tx = _optimizer(cfg, cfg.manager_lr)
   rollout = make_rollout(env, cfg, worker, manager)
 
-  def init(key) -> TrainState:
+  @jax.jit
+  def start(key):
+    """init's costly part, the envs' first states (and fresh parameters): a program of its own that holds none
+    of the learning rates or the bias, so that runs differing only in those (exp1 and exp2, an lr sweep)
+    share it and its persistent cache entry when init is called outside jit (train.run does)."""
     k_env, k_w, k_m, key = jax.random.split(key, 4)
-    wp = worker.init(k_w)
-    mp = manager.init(k_m) if manager else {}
+    return worker.init(k_w), manager.init(k_m) if manager else {}, init_runner(env, cfg, k_env), key
+
+  def init(key) -> TrainState:
+    """A fresh state. Called outside jit, only `start` is a compiled program of size; under jit, one program."""
+    wp, mp, runner, key = start(key)
     normalizer = running_statistics.init_state(jax.ShapeDtypeStruct((obs_size,), jnp.float32))
     wo = optax.EmptyState() if cfg.frozen_skills else worker_tx.init(wp)
     state = TrainState(wp, mp, wo, manager_tx.init(mp) if manager else optax.EmptyState(),
-                       normalizer, init_runner(env, cfg, k_env), key, jnp.zeros((), jnp.int32),
+                       normalizer, runner, key, jnp.zeros((), jnp.int32),
                        jnp.asarray(cfg.alpha_bias, jnp.float32), jnp.asarray(cfg.bias_after, jnp.int32))
     # No weak types: a restored checkpoint has none, and the iteration must compile to the same program
     # for a fresh and a resumed state (else every resume recompiles).

@@ -103,17 +103,10 @@ def test_reset_region_and_min_distance(env, batch_reset):
   assert np.all((xy[:, 0] >= cfg.object_x[0] - 1e-6) & (xy[:, 0] <= cfg.object_x[1] + 1e-6))
   assert np.all((xy[:, 1] >= cfg.object_y[0] - 1e-6) & (xy[:, 1] <= cfg.object_y[1] + 1e-6))
   assert dist.min() >= cfg.min_start_dist - 1e-6
+  assert dist.min() < 0.2  # so the `starts` fixture's min_start_dist=0.2 binds (its home starts: test_near_start...)
   assert xy[:, 0].std() > 0.03 and xy[:, 1].std() > 0.05  # actually random over the region
   spread = home - home.mean(0)
   assert np.all(np.abs(spread) <= 2 * cfg.home_noise + 1e-6) and spread.std() > cfg.home_noise / 4
-
-
-def test_min_distance_binds(batch_reset):
-  """With a large minimum distance, resets must move objects away from the hand, never violate it."""
-  env = GraspEnv(min_start_dist=0.2)
-  reset = jax.jit(jax.vmap(env.reset))
-  s = reset(jax.random.split(jax.random.PRNGKey(0), 64))
-  assert float(s.metrics["hand_object_dist"].min()) >= 0.2 - 1e-6
 
 
 def test_only_pads_object_and_table_can_touch(env, rollout):
@@ -234,10 +227,11 @@ def test_move_and_wall_costs_charge_every_reward():
 
 @pytest.fixture(scope="module")
 def starts():
-  """The three kinds of start in one batch: near_start=0.3 and held_start=0.4 beside home starts, with the
-  cartesian test's step (one env, one reset compiled for the near, held and contact-flag tests)."""
+  """The three kinds of start in one batch: near_start=0.3 and held_start=0.4 beside home starts kept at least
+  min_start_dist=0.2 from the object (more than the default's closest: test_reset_region_and_min_distance), with
+  the cartesian test's step (one env, one reset compiled for the near, held, distance and contact-flag tests)."""
   cfg = GraspConfig(action_mode="cartesian", hand_step=0.01, grip_grasp=1.5, grip_lift=3.0,
-                    near_start=0.3, held_start=0.4, held_height=0.06)
+                    near_start=0.3, held_start=0.4, held_height=0.06, min_start_dist=0.2)
   env = GraspEnv(cfg)
   keys = jax.random.split(jax.random.PRNGKey(4), 128)
   return cfg, env, keys, jax.jit(jax.vmap(env.reset))(keys)
@@ -280,13 +274,18 @@ def test_held_start_puts_the_object_between_the_closed_pads(starts):
   assert m["object_height"][held].std() > 0.01, "held heights must spread over [1 cm, held_height]"
   assert np.all(m["finger_dist"][held] < env._open_width - 0.04)
   assert np.all(np.abs(m["object_height"][~held]) < 1e-6) and np.all(m["hand_object_dist"][home] >= cfg.min_start_dist - 1e-6)
+  # The starts stepped 4 at a time: the program of the cartesian test's step (the start kinds and the distance
+  # are reset's alone), so it is compiled once.
   step = jax.jit(jax.vmap(env.step))
 
-  def hold(claw, steps=15):
-    s = state
-    for _ in range(steps):
-      s = step(s, jnp.tile(jnp.array([0.0, 0.0, 0.0, claw]), (n, 1)))
-    return {k: np.asarray(v)[held] for k, v in s.metrics.items()}
+  def hold(claw, steps=15, width=4):
+    parts = []
+    for i in range(0, n, width):
+      s = jax.tree.map(lambda x: x[i:i + width], state)
+      for _ in range(steps):
+        s = step(s, jnp.tile(jnp.array([0.0, 0.0, 0.0, claw]), (width, 1)))
+      parts.append(s.metrics)
+    return {k: np.concatenate([np.asarray(p[k]) for p in parts])[held] for k in parts[0]}
 
   closed, opened = hold(-0.6), hold(1.0)
   high = m["object_height"][held] > 0.025  # the arm sags about 1 cm under the load before it settles

@@ -137,19 +137,25 @@ def test_flat_alpha_schedules(schedule, expected):
   np.testing.assert_allclose(np.asarray(wb.reward)[:, 1], rewards.blend_rewards(expected(t), -1.0, 1.0), rtol=1e-6)
 
 
-def test_grasp_rollout_reward_is_eq17_exactly(env):
-  cfg = TrainConfig(tau=TAU, envs=4, windows_per_iter=2, num_minibatches=1, worker_hidden=(16,), manager_hidden=(8,))
-  trainer = make_trainer(env, cfg)
-  ts = jax.jit(trainer.init)(jax.random.PRNGKey(0))
-  _, wb, mb = jax.jit(trainer.rollout)(ts.worker_params, ts.manager_params, ts.normalizer, ts.runner, jax.random.PRNGKey(2))
+def test_grasp_rollout_reward_is_eq17_exactly(trained):
+  """The worker's reward in sampled (training-like) episodes of the shared TINY run is eq. 17 of its two
+  sub-task rewards. hrl_mjx.evaluate's own program (sample traced), so the test_cli evaluation compiled it."""
+  from hrl_mjx.evaluate import load_run
+
+  trainer, state, _ = load_run(trained)
+  run = jax.jit(trainer.evaluate, static_argnums=(2, 3))
+  wb, _ = run(state, jax.random.PRNGKey(2), 3, False, jnp.asarray(True))
   sub = np.asarray(wb.info["subtask_rewards"])
   alpha = np.asarray(wb.alpha)
+  tau, steps = trainer.cfg.tau, alpha.shape[0]
+  assert alpha.shape == (trainer.cfg.episode_length, 3) and steps % tau == 0
   # Equal up to float rounding (XLA may fuse the multiply-adds).
   np.testing.assert_allclose(np.asarray(wb.reward), np.asarray(rewards.blend_rewards(alpha, sub[..., 0], sub[..., 1])),
                              rtol=1e-6, atol=1e-7)
   np.testing.assert_allclose(sub[..., 0], -np.asarray(wb.info["hand_object_dist"]), rtol=1e-6)
-  assert np.all((alpha > 0) & (alpha < 1))
-  np.testing.assert_array_equal(alpha.reshape(2, TAU, 4), np.broadcast_to(alpha.reshape(2, TAU, 4)[:, :1], (2, TAU, 4)))
+  assert np.all((alpha >= 0) & (alpha <= 1)) and np.ptp(alpha) > 1e-3  # sampled: the windows' draws differ
+  windows = alpha.reshape(steps // tau, tau, 3)
+  np.testing.assert_array_equal(windows, np.broadcast_to(windows[:, :1], windows.shape))  # one alpha per window
 
 
 def test_flat_mode_trains_any_brax_env():
