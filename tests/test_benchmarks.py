@@ -415,8 +415,9 @@ def test_chunk_sizes_cover_the_run_with_one_program_where_they_can(total, chunk,
 
 def test_a_sweep_cell_cut_between_chunks_continues_to_the_state_of_an_uncut_run(tmp_path, monkeypatch):
   """train_in_chunks: a run given no chunk (scans of progress_chunk iterations, each ticking on_chunk), and the
-  same run in chunks of 2 iterations cut after its second chunk and started again from its folder, end in the
-  same state with the same metrics; the learning rate (linear to 0) counts the whole run's updates in every chunk."""
+  same run in chunks of 1 iteration (progress_chunk's own size: one program for both) cut after its second chunk
+  and started again from its folder, end in the same state with the same metrics; the learning rate (linear to 0)
+  counts the whole run's updates in every chunk."""
   import jax
   import numpy as np
 
@@ -449,18 +450,18 @@ def test_a_sweep_cell_cut_between_chunks_continues_to_the_state_of_an_uncut_run(
   partial = str(tmp_path / "partial")
   monkeypatch.setattr(hrl_mjx.checkpoint.Checkpointer, "save", save_then_cut)
   with pytest.raises(Cut):
-    train_in_chunks(trainer, states, 2, partial)
+    train_in_chunks(trainer, states, 1, partial)
   monkeypatch.setattr(hrl_mjx.checkpoint.Checkpointer, "save", real_save)
   started = []
-  cut, cut_m, _, train_s, first = train_in_chunks(trainer, states, 2, partial, on_compiled=started.append)
-  assert saved == [2, 4] and first == 4 and started == [4] and train_s > 0
+  cut, cut_m, _, train_s, first = train_in_chunks(trainer, states, 1, partial, on_compiled=started.append)
+  assert saved == [1, 2] and first == 2 and started == [2] and train_s > 0
   same = jax.tree.map(lambda a, b: np.array_equal(np.asarray(a), np.asarray(b)), whole, cut)
   assert all(jax.tree.leaves(same)) and np.asarray(cut.iteration).tolist() == [6, 6]
   assert set(cut_m) == set(whole_m) and all(cut_m[k].shape == (2, 6) for k in cut_m)
   for k in whole_m:
     np.testing.assert_array_equal(cut_m[k], whole_m[k], err_msg=k)
   # A folder whose last chunk was kept trains nothing more.
-  again, again_m, compile_s, train_s, first = train_in_chunks(trainer, states, 2, partial)
+  again, again_m, compile_s, train_s, first = train_in_chunks(trainer, states, 1, partial)
   assert first == 6 and compile_s == train_s == 0.0 and int(again.iteration[0]) == 6
   np.testing.assert_array_equal(again_m["episode_return"], whole_m["episode_return"])
 
@@ -555,7 +556,8 @@ def test_exp1_and_exp2_in_one_vmapped_program_train_as_in_their_own(tmp_path):
   assert program_difference((plain, scene), (biased, scene)) is None
   assert program_difference((plain, scene), (dataclasses.replace(biased, tau=10), scene)) == "tau"
   assert program_difference((plain, scene), (biased, dataclasses.replace(scene, c1=-2.0))) == "env.c1"
-  own = [jax.jit(make_trainer(env, c).train)(jax.random.PRNGKey(3)) for c in (plain, biased)]
+  # Each run under its own trainer (init outside jit holds the bias as data: both train_from are one program).
+  own = [jax.jit(t.train_from)(t.init(jax.random.PRNGKey(3))) for t in (make_trainer(env, c) for c in (plain, biased))]
   trainer = make_trainer(env, plain)
   init = trainer.init(jax.random.PRNGKey(3))
   states = jax.tree.map(lambda *x: jax.numpy.stack(x), with_bias(init, plain), with_bias(init, biased))
