@@ -53,6 +53,7 @@ class Trainer:
   evaluate: Callable  # (state, key, num_envs episodes in parallel, physics=False, sample=False) -> (WorkerBatch, ManagerBatch)
   train: Callable[[jax.Array], tuple[TrainState, dict]]  # init, then cfg.num_iterations iterations
   train_from: Callable[..., tuple[TrainState, dict]]  # (state, on_iteration=None, iterations=None): the iterations from a state
+  start: Callable  # jitted key -> (worker params, manager params, runner, key): init's costly part, free of lr and bias
 
 
 def _optimizer(cfg: TrainConfig, lr: float):
@@ -260,4 +261,4 @@ def make_trainer(env: Env, cfg: TrainConfig, shard_minibatches: Callable | None 
   def train(key):
     return train_from(init(key))
 
-  return Trainer(cfg, env, worker, manager, init, iteration, rollout, evaluate, train, train_from)
+  return Trainer(cfg, env, worker, manager, init, iteration, rollout, evaluate, train, train_from, start)

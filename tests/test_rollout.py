@@ -6,6 +6,7 @@ import dataclasses
 import jax
 import jax.numpy as jnp
 import numpy as np
+import optax
 import pytest
 
 from hrl_mjx import rewards
@@ -156,6 +157,30 @@ def test_grasp_rollout_reward_is_eq17_exactly(trained):
   assert np.all((alpha >= 0) & (alpha <= 1)) and np.ptp(alpha) > 1e-3  # sampled: the windows' draws differ
   windows = alpha.reshape(steps // tau, tau, 3)
   np.testing.assert_array_equal(windows, np.broadcast_to(windows[:, :1], windows.shape))  # one alpha per window
+
+
+def test_init_outside_jit_shares_its_costly_program_between_learning_rates_and_biases():
+  """trainer.start (the envs' first states, fresh parameters) lowers to the same program for configs that differ
+  only in the learning rates and the bias, which jit(init) holds as constants; init outside jit gives exactly
+  jit(init)'s state, with each config's own rates and bias in it."""
+  env = CountingEnv([7.0, 0.0])
+  base = TrainConfig(tau=TAU, envs=2, episode_length=20, windows_per_iter=2, num_minibatches=1, mode="hierarchical",
+                     worker_hidden=(8,), manager_hidden=(8,))
+  other = dataclasses.replace(base, lr=1e-4, manager_lr=2e-4, alpha_bias=0.5, bias_after=6)
+  key = jax.random.PRNGKey(0)
+  a, b = make_trainer(env, base), make_trainer(env, other)
+  assert a.start.lower(key).as_text() == b.start.lower(key).as_text()
+  assert jax.jit(a.init).lower(key).as_text() != jax.jit(b.init).lower(key).as_text()
+  for trainer, cfg in ((a, base), (b, other)):
+    eager, jitted = trainer.init(key), jax.jit(trainer.init)(key)
+    assert jax.tree.structure(eager) == jax.tree.structure(jitted)
+    for x, y in zip(jax.tree.leaves(eager), jax.tree.leaves(jitted)):
+      assert x.dtype == y.dtype and not getattr(x, "weak_type", False)
+      np.testing.assert_array_equal(jax.random.key_data(x) if jax.dtypes.issubdtype(x.dtype, jax.dtypes.prng_key) else x,
+                                    jax.random.key_data(y) if jax.dtypes.issubdtype(y.dtype, jax.dtypes.prng_key) else y)
+    assert float(eager.alpha_bias) == cfg.alpha_bias and int(eager.bias_after) == cfg.bias_after
+    assert float(optax.tree_utils.tree_get(eager.worker_opt, "learning_rate")) == pytest.approx(cfg.lr)
+    assert float(optax.tree_utils.tree_get(eager.manager_opt, "learning_rate")) == pytest.approx(cfg.manager_lr)
 
 
 def test_flat_mode_trains_any_brax_env():
