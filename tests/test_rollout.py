@@ -171,13 +171,13 @@ def test_init_outside_jit_shares_its_costly_program_between_learning_rates_and_b
   a, b = make_trainer(env, base), make_trainer(env, other)
   assert a.start.lower(key).as_text() == b.start.lower(key).as_text()
   assert jax.jit(a.init).lower(key).as_text() != jax.jit(b.init).lower(key).as_text()
+  data = lambda x: jax.random.key_data(x) if jax.dtypes.issubdtype(x.dtype, jax.dtypes.prng_key) else x  # noqa: E731
   for trainer, cfg in ((a, base), (b, other)):
     eager, jitted = trainer.init(key), jax.jit(trainer.init)(key)
     assert jax.tree.structure(eager) == jax.tree.structure(jitted)
     for x, y in zip(jax.tree.leaves(eager), jax.tree.leaves(jitted)):
       assert x.dtype == y.dtype and not getattr(x, "weak_type", False)
-      np.testing.assert_array_equal(jax.random.key_data(x) if jax.dtypes.issubdtype(x.dtype, jax.dtypes.prng_key) else x,
-                                    jax.random.key_data(y) if jax.dtypes.issubdtype(y.dtype, jax.dtypes.prng_key) else y)
+      np.testing.assert_array_equal(data(x), data(y))
     assert float(eager.alpha_bias) == cfg.alpha_bias and int(eager.bias_after) == cfg.bias_after
     assert float(optax.tree_utils.tree_get(eager.worker_opt, "learning_rate")) == pytest.approx(cfg.lr)
     assert float(optax.tree_utils.tree_get(eager.manager_opt, "learning_rate")) == pytest.approx(cfg.manager_lr)
