@@ -1,7 +1,7 @@
 # On the GPU machine, after `. benchmarks/gpu_setup.sh`: benchmarks/tau_sweep.py ARGS --out $DIR, stopped at LIMIT
-# (the whole command's seconds), then each folder of DIR packed into $OUT/<folder>.tgz: a finished cell without its
-# seeds' checkpoints (but for Klimek's two skills), a cut cell with OUT/<cell>/partial (its last chunk's state,
-# with --chunk-steps). Unpack them into DIR here and carry DIR: the same command then continues the sweep
+# (the whole command's seconds), then each folder of DIR packed into $OUT/<folder>.tgz: a finished cell with only
+# seed 0's latest checkpoint (Klimek's two skills with all of theirs), a cut cell with OUT/<cell>/partial (its
+# last chunk's state, with --chunk-steps). Unpack them into DIR here and carry DIR: the same command then continues the sweep
 # (finished cells kept, cut ones resumed).
 # The device returns at most 8 files: six cells, logs/ and summary.json (jax_cache.tgz where one is left); with
 # --merge-bias a pair's first cell holds both cells' partial/ (see the parts below).
@@ -27,7 +27,9 @@ for c in "$DIR"/*/; do
   n=$(basename "$c")
   case $n in  # the Klimek manager (a later call's) loads its skills' checkpoints: about 3.6 MB a seed
     klimek_reacher|klimek_gripper) tar czf "$OUT/$n.tgz" -C "$DIR" "$n" ;;
-    *) tar czf "$OUT/$n.tgz" -C "$DIR" --exclude="$n/[0-9]*/checkpoints" "$n" ;;
+    # seed 0's latest checkpoint comes back (about 3.6 MB), for `python -m hrl_mjx.render` here; the other
+    # seeds' do not (move finished cells out of DIR before the next call: they would fill the carry)
+    *) tar czf "$OUT/$n.tgz" -C "$DIR" --exclude="$n/[1-9]*/checkpoints" --exclude="$n/0/checkpoints/best" "$n" ;;
   esac
 done
 # The device returns files of 16 MiB at most: a bigger tgz (a --merge-bias pair's partial/ of 3 seeds each is about
