@@ -29,7 +29,6 @@ from __future__ import annotations
 import argparse
 import csv
 import dataclasses
-import functools
 import json
 import os
 import signal
@@ -82,8 +81,8 @@ def write_metrics_csv(path: str, metrics: dict, per_iter: int) -> int:
 
 def chunk_sizes(total: int, chunk: int | None) -> list[int]:
   """Iterations per chunk of a run of `total` iterations cut into chunks of at most `chunk` (None: one).
-  Where `chunk` does not divide `total`, the largest divisor of `total` down to chunk / 2 is taken, so
-  that one compiled program serves every chunk; failing that, the last chunk is shorter."""
+  Where `chunk` does not divide `total`, the largest divisor of `total` down to chunk / 2 is taken (equal
+  chunks); failing that, the last chunk is shorter. One compiled program serves them all (chunk_program)."""
   if chunk is None or chunk >= total:
     return [total]
   even = next((c for c in range(chunk, (chunk + 1) // 2 - 1, -1) if total % c == 0), None)
@@ -99,10 +98,19 @@ def progress_chunk(total: int) -> int:
 
 
 def chunk_program(trainer, iterations: int):
-  """The jitted scan of `iterations` iterations of vmapped states that train_in_chunks runs (no host callback in it)."""
+  """The jitted scan that train_in_chunks runs (no host callback in it): program(states, count) trains the
+  vmapped `states` `count` iterations (count <= `iterations`, the same for every state), passing the state
+  through the scan's other steps (lax.cond: they cost no training), so that one program serves every chunk
+  of a run, a shorter last one included. The metrics of the passed steps are zeros: keep the first `count`."""
   import jax
+  import jax.numpy as jnp
 
-  return jax.jit(jax.vmap(functools.partial(trainer.train_from, iterations=iterations)))
+  def scan(ts, count):
+    metrics = jax.eval_shape(trainer.iteration, ts)[1]
+    skip = lambda s: (s, jax.tree.map(lambda m: jnp.zeros(m.shape, m.dtype), metrics))  # noqa: E731
+    return jax.lax.scan(lambda s, i: jax.lax.cond(i < count, trainer.iteration, skip, s), ts, jnp.arange(iterations))
+
+  return jax.jit(jax.vmap(scan, in_axes=(0, None)))
 
 
 def train_in_chunks(trainer, states, chunk: int | None = None, partial: str | None = None, on_chunk=None,
@@ -116,8 +124,7 @@ def train_in_chunks(trainer, states, chunk: int | None = None, partial: str | No
   (an orbax checkpoint and metrics.npz), and a later call with the same folder continues from the last
   chunk kept: a run cut by a time limit loses at most one chunk. Returns (states, metrics {key: [seeds,
   iterations]}, compile_s, train_s, the iteration it started from). on_compiled(start iteration) is
-  called once the first program is compiled, before the first chunk trains (a shorter last chunk is
-  compiled when it comes)."""
+  called once the program is compiled, before the first chunk trains (a shorter last chunk runs in it too)."""
   import jax
   import numpy as np
 
@@ -135,28 +142,28 @@ def train_in_chunks(trainer, states, chunk: int | None = None, partial: str | No
   ends = [int(e) for e in np.cumsum(sizes)]
   # From a chunk's end, the rest of the same sizes; from elsewhere (kept at another chunk size), what is left.
   todo = sizes[ends.index(done) + 1:] if done in ends else chunk_sizes(total - done, chunk)
-  programs, compile_s, train_s = {}, 0.0, 0.0
+  programs, compile_s, train_s = [], 0.0, 0.0
 
   def joined():  # the metrics so far, {key: [seeds, iterations]}
     return {k: np.concatenate([np.asarray(p[k]) for p in parts], axis=1) for k in parts[0]}
 
-  def program(n):  # compiled ahead of time when first needed, timed apart from training
+  def program():  # one for every chunk (chunk_program), compiled ahead of time, timed apart from training
     nonlocal compile_s
-    if n not in programs:
+    if not programs:
       start = time.perf_counter()
-      programs[n] = chunk_program(trainer, n).lower(states).compile()
+      programs.append(chunk_program(trainer, max(todo)).lower(states, np.int32(0)).compile())
       compile_s += time.perf_counter() - start
-      if on_compiled is not None and len(programs) == 1:
+      if on_compiled is not None:
         on_compiled(done)
-    return programs[n]
+    return programs[0]
 
   try:
     for n in todo:
-      train = program(n)
+      train = program()
       start = time.perf_counter()
-      states, metrics = jax.block_until_ready(train(states))
+      states, metrics = jax.block_until_ready(train(states, np.int32(n)))
       train_s += time.perf_counter() - start
-      parts.append(jax.device_get(metrics))
+      parts.append({k: v[:, :n] for k, v in jax.device_get(metrics).items()})
       done += n
       if on_chunk is not None:
         on_chunk(n)

@@ -466,6 +466,34 @@ def test_a_sweep_cell_cut_between_chunks_continues_to_the_state_of_an_uncut_run(
   np.testing.assert_array_equal(again_m["episode_return"], whole_m["episode_return"])
 
 
+def test_a_sweep_cell_whose_chunks_do_not_divide_it_compiles_one_program(monkeypatch):
+  """7 iterations in chunks of at most 4 (7 is prime: 4, then 3): one compiled program runs both (the last chunk
+  passes the state through its 4th step), and the run ends as the same run in 7 chunks of 1, metrics and all."""
+  import jax
+  import numpy as np
+
+  from benchmarks import tau_sweep
+  from hrl_mjx.config import TrainConfig
+  from hrl_mjx.trainer import make_trainer
+  from toy_env import CountingEnv
+
+  cfg = TrainConfig(tau=5, envs=2, episode_length=20, windows_per_iter=2, num_minibatches=1, total_steps=140,
+                    mode="hierarchical", worker_hidden=(8,), manager_hidden=(8,), lr_schedule="linear")
+  trainer = make_trainer(CountingEnv([7.0, 0.0]), cfg)
+  assert cfg.num_iterations == 7 and tau_sweep.chunk_sizes(7, 4) == [4, 3]
+  states = jax.vmap(trainer.init)(jax.random.split(jax.random.PRNGKey(1), 2))
+  lengths, real = [], tau_sweep.chunk_program
+  monkeypatch.setattr(tau_sweep, "chunk_program", lambda t, n: lengths.append(n) or real(t, n))
+  four, four_m, *_ = tau_sweep.train_in_chunks(trainer, states, 4)
+  ones, ones_m, *_ = tau_sweep.train_in_chunks(trainer, states, 1)
+  assert lengths == [4, 1]  # one program a run
+  assert np.asarray(four.iteration).tolist() == [7, 7]
+  assert throughput.max_difference(four, ones) == 0.0  # params, optimisers, normaliser, envs, RNG: bit for bit
+  assert set(four_m) == set(ones_m) and all(four_m[k].shape == (2, 7) for k in four_m)
+  for k in ones_m:
+    np.testing.assert_array_equal(four_m[k], ones_m[k], err_msg=k)
+
+
 @pytest.mark.parametrize("total, chunk", [(489, 3), (480, 24), (6, 1), (41, 1), (40, 2)])
 def test_progress_chunk_divides_the_run_into_about_twenty_scans(total, chunk):
   from benchmarks.tau_sweep import progress_chunk
@@ -491,7 +519,7 @@ def test_a_sweep_scan_has_no_host_callback_so_the_persistent_cache_keeps_it():
   states = jax.vmap(trainer.init)(jax.random.split(jax.random.PRNGKey(0), 2))
   ticking = jax.jit(jax.vmap(functools.partial(trainer.train_from, on_iteration=print, iterations=2)))
   assert "callback" in ticking.lower(states).as_text()
-  assert "callback" not in chunk_program(trainer, 2).lower(states).as_text()
+  assert "callback" not in chunk_program(trainer, 2).lower(states, 2).as_text()
 
 
 def test_a_sweep_run_again_keeps_its_finished_cells_and_refuses_other_settings(tmp_path, capsys):
