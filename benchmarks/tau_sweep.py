@@ -93,7 +93,7 @@ def chunk_sizes(total: int, chunk: int | None) -> list[int]:
 
 def progress_chunk(total: int) -> int:
   """Iterations per scan of a run of `total` iterations given no chunk: the largest divisor of `total` up to
-  total / PROGRESS_CHUNKS (1 at least), so that one program serves every scan and the progress bar moves."""
+  total / PROGRESS_CHUNKS (1 at least): equal scans, and a progress bar that moves."""
   return max(c for c in range(1, max(1, total // PROGRESS_CHUNKS) + 1) if total % c == 0)
 
 
