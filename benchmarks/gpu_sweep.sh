@@ -1,8 +1,8 @@
 # On the GPU machine, after `. benchmarks/gpu_setup.sh`: benchmarks/tau_sweep.py ARGS --out $DIR, stopped at LIMIT
 # (the whole command's seconds), then each folder of DIR packed into $OUT/<folder>.tgz: a finished cell with only
 # seed 0's latest checkpoint (Klimek's two skills with all of theirs), a cut cell with OUT/<cell>/partial (its
-# last chunk's state, with --chunk-steps). Unpack them into DIR here and carry DIR: the same command then continues the sweep
-# (finished cells kept, cut ones resumed).
+# last chunk's state, with --chunk-steps). Unpack them into DIR here and carry DIR: the same command then
+# continues the sweep (finished cells kept, cut ones resumed).
 # The device returns at most 8 files: six cells, logs/ and summary.json (jax_cache.tgz where one is left); with
 # --merge-bias a pair's first cell holds both cells' partial/ (see the parts below).
 # The carry is 64 MiB and a cut cell's partial/ is about 3.6 MB a seed: move benchmarks/results/ (37 MB, not
