@@ -52,6 +52,20 @@ def _placed_like(like, restored):
   return restored
 
 
+def _abstract(like):
+  """The restore target: `like`'s shapes and dtypes, each on `like`'s device, or on this host's first device
+  where `like` names none (a numpy leaf, or jax.eval_shape's abstract state). Else orbax places a leaf on the
+  device its metadata records, and a checkpoint written on a GPU (cuda:0) would not load on a CPU."""
+  here = jax.sharding.SingleDeviceSharding(jax.local_devices()[0])
+
+  def leaf(x):
+    s = ocp.utils.to_shape_dtype_struct(x)
+    if isinstance(s, jax.ShapeDtypeStruct) and s.sharding is None:
+      return jax.ShapeDtypeStruct(s.shape, s.dtype, sharding=here)
+    return s
+  return jax.tree.map(leaf, _drop_empty(like))
+
+
 def _spans_devices(tree) -> bool:
   return any(len(x.sharding.device_set) > 1 for x in jax.tree.leaves(tree) if isinstance(x, jax.Array))
 
@@ -152,7 +166,7 @@ class Checkpointer:
     step = mgr.latest_step() if which == "latest" else mgr.best_step()
     if step is None:
       raise CheckpointError(f"no {which} checkpoint under {mgr.directory}")
-    abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, _drop_empty(like))
+    abstract = _abstract(like)
     try:
       restored = _restore_older(mgr, step, abstract, like)
       if restored is None:
