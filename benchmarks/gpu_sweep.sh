@@ -12,8 +12,9 @@
 #   DIR=.gpu_sweep OUT=/path LIMIT=560 bash benchmarks/gpu_sweep.sh --seeds 3 --steps 20000000 --chunk-steps 1000000 \
 #     --rollout 80 --no-baselines --only exp1_tau10 exp2_tau10 --merge-bias   # one program of 6 x 512 envs (session 37)
 #   DIR=/tmp/q OUT=/tmp/o LIMIT=900 bash benchmarks/gpu_sweep.sh --quick --only exp1_tau5 --chunk-steps 640   # CPU smoke
-# JAX's compilation cache comes back as $OUT/jax_cache.tgz; unpacked here into .jax_cache/ and carried too (if it
-# fits the 64 MiB), the next call on the same kind of card loads its programs instead of compiling them again. The
+# JAX's compilation cache comes back as $OUT/jax_cache.tgz (or its parts); unpacked here into .jax_cache/ and
+# carried too (if it fits the 64 MiB), the next call on the same kind of card loads its programs instead of
+# compiling them again. The
 # cache folder's path is part of JAX's key (XLA's autotune cache folder is in the compile options): keep
 # HRL_MJX_JAX_CACHE the same (gpu_setup.sh: /tmp/jax_cache). CPU smoke, same path both times: 183 s, then 112 s.
 set -u
@@ -32,12 +33,16 @@ for c in "$DIR"/*/; do
     *) tar czf "$OUT/$n.tgz" -C "$DIR" --exclude="$n/[1-9]*/checkpoints" --exclude="$n/0/checkpoints/best" "$n" ;;
   esac
 done
+[ -f "$DIR/summary.json" ] && cp "$DIR/summary.json" "$OUT/"
+[ -d "$JC" ] && tar czf "$OUT/jax_cache.tgz" -C "$JC" .
 # The device returns files of 16 MiB at most: a bigger tgz (a --merge-bias pair's partial/ of 3 seeds each is about
-# 22 MB) comes back in 15 MiB parts, NAME.tgz.00, .01, ...: unpack with `cat NAME.tgz.* | tar xz -C DIR`.
+# 22 MB; the cache after two cells' training and evaluation, 20 MB) comes back in 15 MiB parts, NAME.tgz.00, .01,
+# ...: unpack with `cat NAME.tgz.* | tar xz -C DIR` (the cache: `-C .jax_cache`).
 for t in "$OUT"/*.tgz; do
   [ "$(stat -c %s "$t")" -gt 15728640 ] && split -b 15M -d "$t" "$t." && rm "$t"
 done
-[ -f "$DIR/summary.json" ] && cp "$DIR/summary.json" "$OUT/"
-# the device returns 8 files at most: the cache only where one is left (up to five cells)
-[ -d "$JC" ] && [ "$(ls "$OUT" | wc -l)" -lt 8 ] && tar czf "$OUT/jax_cache.tgz" -C "$JC" .
+# ... and 8 files, 64 MiB together, at most: the cache is dropped first (session 41: 20 MB, left out whole)
+if [ "$(ls "$OUT" | wc -l)" -gt 8 ] || [ "$(du -cb "$OUT" | tail -1 | cut -f1)" -gt 66060288 ]; then
+  rm -f "$OUT"/jax_cache.tgz*
+fi
 ls -la "$OUT"; echo "end t=$(el)"
