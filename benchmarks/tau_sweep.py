@@ -284,9 +284,10 @@ def run_group(members: list[tuple[str, list[str]]], seeds: int, eval_episodes: i
   def tick(n):  # after each scan of n iterations of all seeds
     bar.update(n * per_iter * runs)
 
-  def compiled(done):  # its clock (rate, time left) from here: the compile is not training
+  def compiled(done):  # its clock (rate, time left) from here: the compile is not training, nor are resumed steps
     bar.reset()
-    bar.update(done * per_iter * runs)
+    bar.initial = bar.n = bar.last_print_n = done * per_iter * runs  # as tqdm(initial=): out of the rate
+    bar.refresh()
 
   chunk = None if chunk_steps is None else max(1, chunk_steps // per_iter)
   partial = os.path.join(out, names[0], "partial") if chunk else None
