@@ -39,10 +39,11 @@ done
 # 22 MB; the cache after two cells' training and evaluation, 20 MB) comes back in 15 MiB parts, NAME.tgz.00, .01,
 # ...: unpack with `cat NAME.tgz.* | tar xz -C DIR` (the cache: `-C .jax_cache`).
 for t in "$OUT"/*.tgz; do
+  [ -f "$t" ] || continue
   [ "$(stat -c %s "$t")" -gt 15728640 ] && split -b 15M -d "$t" "$t." && rm "$t"
 done
 # ... and 8 files, 64 MiB together, at most: the cache is dropped first (session 41: 20 MB, left out whole)
 if [ "$(ls "$OUT" | wc -l)" -gt 8 ] || [ "$(du -cb "$OUT" | tail -1 | cut -f1)" -gt 66060288 ]; then
-  rm -f "$OUT"/jax_cache.tgz*
+  rm -f "$OUT"/jax_cache.tgz* && echo "== the compilation cache stays behind: more than 8 files or 63 MiB"
 fi
 ls -la "$OUT"; echo "end t=$(el)"

@@ -122,23 +122,26 @@ def test_checkpoint_older_than_a_state_field_restores_the_rest(full_run, tmp_pat
 def test_checkpoint_written_on_a_gpu_loads_on_this_host(full_run, tmp_path):
   """orbax records each array's device in the checkpoint (cuda:0 on a GPU machine). A run trained on a GPU
   must evaluate and render on a CPU: restore places every leaf here, whether the template is abstract
-  (evaluate's jax.eval_shape) or host arrays (the multi-process restore's numpy zeros)."""
+  (evaluate's jax.eval_shape) or host arrays (the multi-process restore's numpy zeros). The checkpoint
+  here names a device this host lacks (cuda:99)."""
   import jax
 
   from hrl_mjx.checkpoint import Checkpointer
 
   shutil.copytree(os.path.join(full_run, "checkpoints"), tmp_path / "gpu" / "checkpoints")
   sharding = tmp_path / "gpu" / "checkpoints" / "latest" / "4" / "default" / "_sharding"
+  here = jax.local_devices()[0]
   text = sharding.read_text()
-  assert "cpu:0" in text and "cuda" not in text
-  sharding.write_text(text.replace("cpu:0", "cuda:0"))
+  device = f"{here.platform}:{here.id}"
+  assert device in text and "cuda:99" not in text
+  sharding.write_text(text.replace(device, "cuda:99"))
   tree = ocp.StandardCheckpointer().restore(os.path.join(full_run, "checkpoints", "latest", "4", "default"))
   ckpt = Checkpointer(str(tmp_path / "gpu"))
   for like in (jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype), tree), jax.tree.map(np.zeros_like, tree)):
     restored, step = ckpt.restore(like)
     assert step == 4
     assert_trees_equal(restored, tree)
-    assert {d.platform for x in jax.tree.leaves(restored) for d in x.devices()} == {"cpu"}
+    assert {d for x in jax.tree.leaves(restored) for d in x.devices()} == {here}
   ckpt.close()
 
 
