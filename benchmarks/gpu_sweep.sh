@@ -14,9 +14,9 @@
 #   DIR=/tmp/q OUT=/tmp/o LIMIT=900 bash benchmarks/gpu_sweep.sh --quick --only exp1_tau5 --chunk-steps 640   # CPU smoke
 # JAX's compilation cache comes back as $OUT/jax_cache.tgz (or its parts); unpacked here into .jax_cache/ and
 # carried too (if it fits the 64 MiB), the next call on the same kind of card loads its programs instead of
-# compiling them again. The
-# cache folder's path is part of JAX's key (XLA's autotune cache folder is in the compile options): keep
-# HRL_MJX_JAX_CACHE the same (gpu_setup.sh: /tmp/jax_cache). CPU smoke, same path both times: 183 s, then 112 s.
+# compiling them again. The cache folder's path is part of JAX's key (XLA's autotune cache folder is in the compile
+# options): keep HRL_MJX_JAX_CACHE the same (gpu_setup.sh: /tmp/jax_cache). CPU smoke, same path both times: 183 s,
+# then 112 s.
 set -u
 . "$(dirname "$0")/gpu_common.sh"
 JC=${HRL_MJX_JAX_CACHE:-$HOME/.cache/hrl_mjx/jax}  # as hrl_mjx's default
