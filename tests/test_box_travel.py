@@ -39,10 +39,8 @@ def test_box_travel_reads_the_runs_recorded_physics(trained, tmp_path):
   assert box_travel.main([trained, "--episodes", str(EPISODES), "--out", str(out)]) == 0
   (row,) = json.load(open(out))["rows"]
   env, qpos, _, _, _ = trajectory(trained, EPISODES)
-  m = env.mj_model
-  start = qpos[0, :, m.jnt_qposadr[m.joint("object").id]:][:, :2]
-  end = qpos[-1, :, m.jnt_qposadr[m.joint("object").id]:][:, :2]
-  assert row["travel_cm_max"] == pytest.approx(100 * np.linalg.norm(end - start, axis=-1).max(), abs=1e-4)
+  box = qpos[:, :, env.mj_model.jnt_qposadr[env.mj_model.joint("object").id]:][..., :2]  # [T, E, xy]
+  assert row["travel_cm_max"] == pytest.approx(100 * np.linalg.norm(box[-1] - box[0], axis=-1).max(), abs=1e-4)
   assert row["episodes"] == EPISODES and 0.0 <= row["moved_share"] <= 1.0
   with pytest.raises(SystemExit):
     box_travel.main([str(tmp_path / "missing"), "--out", str(tmp_path / "x.json")])
