@@ -1,8 +1,9 @@
 # On the GPU machine, after `. benchmarks/gpu_setup.sh`: benchmarks/tau_sweep.py ARGS --out $DIR, stopped at LIMIT
-# (the whole command's seconds), then each folder of DIR packed into $OUT/<folder>.tgz: a finished cell with only
-# seed 0's latest checkpoint (Klimek's two skills with all of theirs), a cut cell with OUT/<cell>/partial (its
-# last chunk's state, with --chunk-steps). Unpack them into DIR here and carry DIR: the same command then
-# continues the sweep (finished cells kept, cut ones resumed).
+# (the whole command's seconds), then each folder of DIR packed into $OUT/<folder>.tgz: a finished cell with the
+# latest checkpoints of the seeds in CKPT_SEEDS only (default "0"; Klimek's two skills with all of theirs), a cut
+# cell with OUT/<cell>/partial (its last chunk's state, with --chunk-steps). A cell that was finished when the call
+# began (a skill carried in for the Klimek manager) is not packed again. Unpack them into DIR here and carry DIR:
+# the same command then continues the sweep (finished cells kept, cut ones resumed).
 # The device returns at most 8 files: six cells, logs/ and summary.json (jax_cache.tgz where one is left); with
 # --merge-bias a pair's first cell holds both cells' partial/ (see the parts below).
 # The carry is 64 MiB and a cut cell's partial/ is about 3.6 MB a seed: move benchmarks/results/ (37 MB, not
@@ -21,16 +22,25 @@ set -u
 . "$(dirname "$0")/gpu_common.sh"
 JC=${HRL_MJX_JAX_CACHE:-$HOME/.cache/hrl_mjx/jax}  # as hrl_mjx's default
 [ -d .jax_cache ] && mkdir -p "$JC" && cp -r .jax_cache/. "$JC/"
+# A cell already finished when the call starts (carried in for the Klimek manager, say) does not come back again.
+before=$(for c in "$DIR"/*/; do [ -f "$c/cell.json" ] && basename "$c"; done)
 L=$(left 40)
 echo "== sweep limit $L t=$(el): $*"
 timeout -s TERM $L python3 benchmarks/tau_sweep.py "$@" --out "$DIR"; echo "== sweep rc $? t=$(el)"
 for c in "$DIR"/*/; do
   n=$(basename "$c")
+  if grep -qx "$n" <<<"$before"; then echo "== $n was finished before this call: not packed"; continue; fi
   case $n in  # the Klimek manager (a later call's) loads its skills' checkpoints: about 3.6 MB a seed
     klimek_reacher|klimek_gripper) tar czf "$OUT/$n.tgz" -C "$DIR" "$n" ;;
-    # seed 0's latest checkpoint comes back (about 3.6 MB), for `python -m hrl_mjx.render` here; the other
-    # seeds' do not (move finished cells out of DIR before the next call: they would fill the carry)
-    *) tar czf "$OUT/$n.tgz" -C "$DIR" --exclude="$n/[1-9]*/checkpoints" --exclude="$n/0/checkpoints/best" "$n" ;;
+    # The latest checkpoints of the seeds in CKPT_SEEDS (default 0; about 3.6 MB each) come back, for `python -m
+    # hrl_mjx.render` here; the others' do not (move finished cells out of DIR before the next call: they would
+    # fill the carry). A cut cell's partial/ comes back whole.
+    *) ex=()
+       for d in "$c"*/; do
+         s=$(basename "$d"); [[ $s =~ ^[0-9]+$ ]] || continue
+         [[ " ${CKPT_SEEDS:-0} " == *" $s "* ]] && ex+=("--exclude=$n/$s/checkpoints/best") || ex+=("--exclude=$n/$s/checkpoints")
+       done
+       tar czf "$OUT/$n.tgz" -C "$DIR" ${ex[@]+"${ex[@]}"} "$n" ;;
   esac
 done
 [ -f "$DIR/summary.json" ] && cp "$DIR/summary.json" "$OUT/"
