@@ -186,7 +186,8 @@ def render(run_dir: str, episodes: int = 2, seed: int = 12345, checkpoint: str =
            fps: float = 50, width: int = 320, height: int = 240, camera: str = "front", strip_frames: int = 8) -> dict:
   """Render `episodes` deterministic episodes; returns {"filmstrip", "video", "frames", "episode_length", "step"}.
 
-  Frame t shows the state after step t (as in eval/alpha_trace.csv) and the alpha that step used.
+  Frame t shows the state after step t (as in eval/alpha_trace.csv) and the alpha that step used, unless alpha
+  pays nothing in the run (flat PPO on the task reward evaluates with a stand-in 0.5: plots.pays_alpha).
   """
   out = out if out is not None else os.path.join(run_dir, "render")
   check_args(run_dir, episodes, seed, checkpoint, fps, width, height, camera, strip_frames, out)
@@ -196,15 +197,18 @@ def render(run_dir: str, episodes: int = 2, seed: int = 12345, checkpoint: str =
 
   # An OpenGL failure shows now, before minutes of compiling.
   _renderer(mujoco.MjModel.from_xml_path(SCENE), width, height)[1].close()
+  from hrl_mjx.plots import pays_alpha
+
   env, qpos, qvel, alpha, step = trajectory(run_dir, episodes, seed, checkpoint)
+  alpha = alpha if pays_alpha(run_dir) else None
   return write_media(env.mj_model, qpos, qvel, alpha, out, fps, width, height, camera, strip_frames) | {"step": step}
 
 
 def write_media(model, qpos, qvel, alpha, out: str, fps: float = 50, width: int = 320, height: int = 240,
                 camera: str = "front", strip_frames: int = 8) -> dict:
   """OUT/filmstrip.png (one row per episode) and OUT/episodes.mp4 (or .gif) of recorded episodes:
-  qpos [T, E, nq], qvel [T, E, nv] and alpha [T, E], as `trajectory` returns them (or as saved from a
-  machine without a display); returns {"filmstrip", "video", "frames", "episode_length"}."""
+  qpos [T, E, nq], qvel [T, E, nv] and alpha [T, E] (None: no alpha printed), as `trajectory` returns them (or
+  as saved from a machine without a display); returns {"filmstrip", "video", "frames", "episode_length"}."""
   from PIL import Image
 
   length, episodes = qpos.shape[:2]
@@ -216,9 +220,10 @@ def write_media(model, qpos, qvel, alpha, out: str, fps: float = 50, width: int 
   try:
     for e in range(episodes):
       for t, frame in enumerate(frames(model, qpos[:, e], qvel[:, e], width, height, camera)):
-        video.append(annotate(frame, f"episode {e}  t={t}  alpha={alpha[t, e]:.2f}", font))
+        shown = "" if alpha is None else f"alpha={alpha[t, e]:.2f}"
+        video.append(annotate(frame, f"episode {e}  t={t}  {shown}".rstrip(), font))
         if t in picks:
-          strip.paste(Image.fromarray(annotate(frame, f"t={t} alpha={alpha[t, e]:.2f}", font)),
+          strip.paste(Image.fromarray(annotate(frame, f"t={t} {shown}".rstrip(), font)),
                       (picks.index(t) * width, e * height))
   finally:
     video.close()

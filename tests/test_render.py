@@ -112,6 +112,32 @@ def test_default_mujoco_gl(environ, libs, nvidia, expected):
   assert default_mujoco_gl(environ, "darwin", lambda name: name, nvidia) is None
 
 
+def test_alpha_is_printed_only_where_it_pays(tmp_path, monkeypatch):
+  """A flat run on the task reward (its alpha a stand-in 0.5) is drawn without "alpha=..."; a run paid with the
+  blend of the sub-task rewards is drawn with it. Fake states of the scene, no trained policy: nothing compiles."""
+  import mujoco
+  from omegaconf import OmegaConf
+
+  from hrl_mjx import render
+
+  model = mujoco.MjModel.from_xml_path(render.SCENE)
+  steps = 3
+  qpos, qvel = np.tile(model.qpos0, (steps, 1, 1)), np.zeros((steps, 1, model.nv))
+  env = type("Env", (), {"mj_model": model})
+  monkeypatch.setattr(render, "check_args", lambda *args: None)
+  monkeypatch.setattr(render, "trajectory", lambda *args: (env, qpos, qvel, np.full((steps, 1), 0.5), 7))
+  text = {}
+  for reward in ("task", "blended"):
+    run = tmp_path / reward
+    run.mkdir()
+    OmegaConf.save(OmegaConf.create({"mode": "flat", "flat_reward": reward}), run / "config.yaml")
+    drawn = render.render(str(run), episodes=1, out=str(run / "render"), width=W, height=H, strip_frames=steps)
+    assert drawn["step"] == 7 and drawn["frames"] == steps
+    band = np.asarray(Image.open(drawn["filmstrip"]).convert("RGB"))[:12, :W]  # the first tile's printed line
+    text[reward] = np.flatnonzero((band > 200).any(axis=(0, 2)))  # the columns the white text covers
+  assert text["task"].size and text["task"].max() + 20 < text["blended"].max()  # "t=0" against "t=0 alpha=0.50"
+
+
 def test_video_falls_back_to_gif_without_ffmpeg(tmp_path, monkeypatch):
   import imageio_ffmpeg
 
