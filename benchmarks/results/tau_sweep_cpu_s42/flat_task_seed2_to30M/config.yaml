@@ -1,0 +1,99 @@
+env:
+  episode_length: 500
+  ctrl_dt: 0.02
+  sim_dt: 0.005
+  solver: newton
+  solver_iterations: 5
+  ls_iterations: 8
+  physics_precision: default
+  finger_damping: 1.0
+  object_x:
+  - 0.25
+  - 0.42
+  object_y:
+  - -0.15
+  - 0.15
+  object_yaw_noise: 0.0
+  min_start_dist: 0.12
+  home_hand:
+  - 0.22
+  - 0.0
+  - 0.14
+  home_noise: 0.05
+  near_start: 0.0
+  near_height: 0.06
+  near_noise: 0.02
+  held_start: 0.0
+  held_height: 0.05
+  obs_contact: false
+  c1: -1.0
+  c2: 1.0
+  c3: -2.0
+  reach_eps: 0.02
+  lift_height: 0.05
+  w_reach: 1.0
+  w_grasp: 1.0
+  w_lift: 2.0
+  reach_scale: 10.0
+  grip_grasp: 0.0
+  grip_lift: 0.0
+  action_mode: joint
+  hand_step: 0.01
+  move_cost: 0.0
+  wall_cost: 0.0
+  reach_shape: linear
+  grip_close_radius: 0.0
+algo:
+  windows_per_iter: 4
+  gamma: 0.99
+  manager_gamma: null
+  gae_lambda: 0.95
+  clip_eps: 0.2
+  vf_coef: 0.5
+  ent_coef: 0.001
+  manager_ent_coef: 0.001
+  value_clip: null
+  lr_schedule: constant
+  epochs: 4
+  num_minibatches: 4
+  max_grad_norm: null
+  normalize_obs: true
+  obs_clip: null
+  obs_std_min: 1.0e-06
+  normalize_advantage: true
+  worker_hidden:
+  - 256
+  - 256
+  manager_hidden:
+  - 64
+  - 64
+  init_log_std: -1.0
+  log_std_min: null
+  worker_mean: linear
+tau: 20
+envs: 512
+total_steps: 40000000
+seed: 2
+mode: flat
+alpha_bias: 0.0
+bias_after: 100
+lr: 0.0003
+manager_lr: 0.0003
+manager_reward: task
+manager_action: beta
+reacher_run: null
+gripper_run: null
+worker_sees_alpha: true
+flat_reward: task
+flat_alpha: 0.5
+flat_alpha_schedule: constant
+log_every: 1
+checkpoint_every: 10
+run_dir: .gpu_sweep_x/ft
+resume: .gpu_sweep_x/ft
+overwrite: false
+devices: null
+distributed:
+  coordinator_address: null
+  num_processes: 1
+  process_id: 0
