@@ -42,8 +42,8 @@ from omegaconf import OmegaConf
 sys.path.insert(0, os.path.dirname(__file__))
 from common import report  # noqa: E402
 
-from hrl_mjx.envs import GraspEnv  # noqa: E402
-from hrl_mjx.envs.grasp import GraspConfig  # noqa: E402
+from hrl_mjx.tasks.grasp import GraspEnv  # noqa: E402
+from hrl_mjx.tasks.grasp.env import GraspConfig  # noqa: E402
 from hrl_mjx.evaluate import enclosed_steps, load_run, run_configs, summarize  # noqa: E402
 from hrl_mjx.train import UsageError  # noqa: E402
 
@@ -118,7 +118,8 @@ def probe(run_dir: str, variant: str, episodes: int, radius: float, seed: int = 
   wb, _ = jax.jit(trainer.evaluate, static_argnums=(2, 3, 4))(state, jax.random.PRNGKey(seed), episodes, False, False)
   wb = jax.device_get(wb)
   s = summarize(wb, trainer.env.enclosed_width)
-  sub, alpha = np.asarray(wb.info["subtask_rewards"]), np.asarray(wb.alpha)  # [T, E, 2], [T, E]
+  sub = np.stack([np.asarray(wb.info["subtask_rewards"][k]) for k in trainer.env.subtask_names], -1)  # [T, E, 2]
+  alpha = np.asarray(wb.alpha)  # [T, E]
   eps = trainer.env.config.reach_eps
   return {"run": run_dir, "variant": variant, "reached": s["reached_rate"], "grasped": s["grasped_rate"],
           "enclosed": s["enclosed_rate"], "lifted": s["lifted_rate"], "success": s["success_rate"], "task_return": s["episode_return"],

@@ -20,7 +20,7 @@ sys.path.insert(0, os.path.dirname(__file__))
 from common import report  # noqa: E402
 
 from hrl_mjx.config import TrainConfig  # noqa: E402
-from hrl_mjx.envs import GraspEnv  # noqa: E402
+from hrl_mjx.tasks.grasp import GraspEnv  # noqa: E402
 from hrl_mjx.trainer import make_trainer  # noqa: E402
 
 

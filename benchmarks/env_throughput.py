@@ -14,7 +14,7 @@ import jax.numpy as jnp
 sys.path.insert(0, os.path.dirname(__file__))
 from common import report, timed  # noqa: E402
 
-from hrl_mjx.envs import GraspEnv  # noqa: E402
+from hrl_mjx.tasks.grasp import GraspEnv  # noqa: E402
 
 
 def make_rollout(env: GraspEnv, num_envs: int, steps: int):

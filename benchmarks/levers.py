@@ -7,7 +7,7 @@ whether the scripted grasp still lifts the box with it.
 Each variant is a set of env keys (GraspConfig), so a lever that pays can be switched on from the CLI
 (`env.solver_iterations=3`). Steps/s is `env_throughput.measure` (random actions, scan of --steps
 control steps), measured in this one process, so the `/ base` column compares like with like. `grasp`
-is the share of --grasp-envs envs in which the scripted grasp (hrl_mjx.envs.scripted) ends with the box
+is the share of --grasp-envs envs in which the scripted grasp (hrl_mjx.tasks.grasp.scripted) ends with the box
 lifted and held (`success`) after 200 control steps: a lever that breaks the physics shows there.
 """
 
@@ -22,8 +22,8 @@ sys.path.insert(0, os.path.dirname(__file__))
 from common import report  # noqa: E402
 from env_throughput import measure  # noqa: E402
 
-from hrl_mjx.envs import GraspEnv  # noqa: E402
-from hrl_mjx.envs.scripted import scripted_action  # noqa: E402
+from hrl_mjx.tasks.grasp import GraspEnv  # noqa: E402
+from hrl_mjx.tasks.grasp.scripted import scripted_action  # noqa: E402
 
 VARIANTS = {
     "base": {},

@@ -28,8 +28,8 @@ from mujoco import mjx
 sys.path.insert(0, os.path.dirname(__file__))
 from common import RESULTS_DIR, report  # noqa: E402
 
-from hrl_mjx.envs import GraspConfig, GraspEnv  # noqa: E402
-from hrl_mjx.envs.grasp import FINGER_OPEN, NUM_ARM_JOINTS, arm_ik  # noqa: E402
+from hrl_mjx.tasks.grasp import GraspConfig, GraspEnv  # noqa: E402
+from hrl_mjx.tasks.grasp.env import FINGER_OPEN, NUM_ARM_JOINTS, arm_ik  # noqa: E402
 
 BOX_XY = (0.35, 0.0)  # the box's resting centre, metres from the arm base
 SETTLE, CLOSE, LIFT, HOLD = 0.2, 0.5, 1.0, 0.5  # seconds

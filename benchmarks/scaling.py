@@ -66,7 +66,7 @@ def main(argv=None):
 
   from hrl_mjx import distributed
   from hrl_mjx.config import TrainConfig
-  from hrl_mjx.envs import GraspEnv
+  from hrl_mjx.tasks.grasp import GraspEnv
 
   available = jax.local_device_count()
   counts = args.devices or [n for n in (1, 2, 4, 8) if n <= available]

@@ -245,7 +245,7 @@ def run_group(members: list[tuple[str, list[str]]], seeds: int, eval_episodes: i
   from omegaconf import OmegaConf
 
   from hrl_mjx.checkpoint import Checkpointer
-  from hrl_mjx.envs import GraspEnv
+  from hrl_mjx.tasks.grasp import GraspEnv
   from hrl_mjx.evaluate import summarize, write_eval
   from hrl_mjx.skills import load_skill
   from hrl_mjx.train import build_configs, compose, enable_compilation_cache

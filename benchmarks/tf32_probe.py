@@ -13,7 +13,7 @@ rounds both inputs of every float32 dot in the physics (reset and step, the scop
 
 - divergence: the same starts and the same random actions, max |qpos difference| over --envs envs
   (metres or radians) after 1, 10, 50 and 200 control steps;
-- scripted grasp: the share of --envs envs where `hrl_mjx.envs.scripted` ends with the box lifted and
+- scripted grasp: the share of --envs envs where `hrl_mjx.tasks.grasp.scripted` ends with the box lifted and
   held after 200 control steps, under each;
 - with --runs: each run's deterministic policy (its networks in float32), --episodes episodes from the
   paper's home starts, under each physics; nothing is written into the run folders.
@@ -40,8 +40,8 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(__file__))
 from common import report  # noqa: E402
 
-from hrl_mjx.envs import GraspEnv  # noqa: E402
-from hrl_mjx.envs.scripted import scripted_action  # noqa: E402
+from hrl_mjx.tasks.grasp import GraspEnv  # noqa: E402
+from hrl_mjx.tasks.grasp.scripted import scripted_action  # noqa: E402
 
 CHECKPOINTS = (1, 10, 50, 200)  # control steps at which the divergence is read
 
@@ -195,7 +195,7 @@ def main(argv=None):
               "alpha start / end": f"{row['alpha_start']:.2f} / {row['alpha_end']:.2f}"}]
     return report("tf32_train", [row], args.out, table=table)
 
-  from hrl_mjx.envs import GraspConfig
+  from hrl_mjx.tasks.grasp import GraspConfig
 
   rows = physics_rows(GraspConfig(), args.envs)
   rows += [policy_row(r, args.episodes, args.seed) for r in args.runs]

@@ -26,7 +26,7 @@ from common import report, timed  # noqa: E402
 from env_throughput import measure as env_measure  # noqa: E402
 
 from hrl_mjx.config import TrainConfig  # noqa: E402
-from hrl_mjx.envs import GraspEnv  # noqa: E402
+from hrl_mjx.tasks.grasp import GraspEnv  # noqa: E402
 from hrl_mjx.trainer import make_trainer  # noqa: E402
 
 

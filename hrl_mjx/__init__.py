@@ -26,7 +26,7 @@ def default_mujoco_gl(environ=os.environ, platform: str = sys.platform, find_lib
   return None
 
 
-# MuJoCo reads MUJOCO_GL once, when it is first imported (by hrl_mjx.envs): choose before that.
+# MuJoCo reads MUJOCO_GL once, when it is first imported (by a task's env): choose before that.
 if (_gl := default_mujoco_gl()) is not None:
   os.environ["MUJOCO_GL"] = _gl
 

@@ -16,11 +16,9 @@ from typing import Any, Callable
 
 import jax
 import numpy as np
-from brax.envs.base import Env
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from hrl_mjx.config import ConfigError, LaunchConfig, TrainConfig
-from hrl_mjx.trainer import Trainer, make_trainer
 
 AXIS = "envs"
 
@@ -91,19 +89,20 @@ class DataParallel:
   """A trainer and its compiled entry points over the devices. With one device, placement is None
   and these are the plain single-device jit calls (the same program, so the compile cache hits)."""
 
-  trainer: Trainer
+  trainer: Any  # hrl_mjx.trainer.Trainer
   placement: Placement | None
   init: Callable  # key -> TrainState, already on its devices
   iteration: Callable  # TrainState -> (TrainState, metrics); donates its input
 
 
-def data_parallel(env: Env, cfg: TrainConfig, devices: list) -> DataParallel:
+def data_parallel(make_trainer: Callable, devices: list) -> DataParallel:
+  """`make_trainer(shard_minibatches)` builds the trainer (None: one device, the plain program)."""
   if len(devices) == 1 and jax.process_count() == 1:
-    trainer = make_trainer(env, cfg)  # devices[0] is jax's default device
+    trainer = make_trainer(None)  # devices[0] is jax's default device
     return DataParallel(trainer, None, trainer.init, jax.jit(trainer.iteration, donate_argnums=0))
-  plain_init = make_trainer(env, cfg).init
+  plain_init = make_trainer(None).init
   placement = make_placement(devices, jax.eval_shape(plain_init, jax.random.PRNGKey(0)))
-  trainer = make_trainer(env, cfg, minibatch_sharder(placement))
+  trainer = make_trainer(minibatch_sharder(placement))
 
   def init(key):
     # The single-device init, then placed (JAX keys its cache on the device count: a process of another count

@@ -9,90 +9,16 @@ the best checkpoint. Each kind has its own folder: eval/, eval_sampled/, eval_be
 
 from __future__ import annotations
 
-import dataclasses
-import functools
 import json
 import os
 import sys
 
 import hydra
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
-from hrl_mjx.config import is_int, is_number
-from hrl_mjx.train import CONFIG_DIR, UsageError, build_configs, enable_compilation_cache
-
-
-def check_run(run_dir: str, checkpoint: str = "latest") -> None:
-  """UsageError unless `run_dir` holds a run with the named checkpoint (latest | best)."""
-  if checkpoint not in ("latest", "best"):
-    raise UsageError(f"checkpoint={checkpoint!r} is invalid: must be one of latest, best")
-  if not os.path.isfile(os.path.join(run_dir, "config.yaml")) or not os.path.isdir(
-      os.path.join(run_dir, "checkpoints", checkpoint)):
-    raise UsageError(f"run_dir={run_dir!r} is invalid: must be a run folder with config.yaml and checkpoints/{checkpoint}")
-
-
-def run_configs(run_dir: str, checkpoint: str = "latest", near_start: float | None = 0.0,
-                env_overrides: dict | None = None):
-  """(train_cfg, env_cfg) that load_run builds its trainer from (see there); UsageError naming a bad value.
-
-  Nothing is compiled or loaded, so a caller can check every run before the first one is played.
-  """
-  check_run(run_dir, checkpoint)
-  train_cfg, env_cfg = build_configs(OmegaConf.load(os.path.join(run_dir, "config.yaml")))
-  if near_start is not None:
-    if not is_number(near_start) or not 0.0 <= near_start <= 1.0:
-      raise UsageError(f"near_start={near_start!r} is invalid: must be in [0, 1] or null (as in training)")
-    env_cfg = dataclasses.replace(env_cfg, near_start=float(near_start), held_start=0.0)
-  if env_overrides:
-    try:
-      env_cfg = dataclasses.replace(env_cfg, **env_overrides)
-    except (TypeError, ValueError) as e:
-      raise UsageError(f"env: {e}") from None
-  return train_cfg, env_cfg
-
-
-@functools.lru_cache(maxsize=8)
-def _cached_trainer(env_cls, env_cfg, train_cfg):
-  from hrl_mjx.trainer import make_trainer
-
-  return make_trainer(env_cls(env_cfg), train_cfg)
-
-
-def _trainer(env_cls, env_cfg, train_cfg):
-  """The trainer of these configs, one per process: evaluate() and render() called again on a run of the same
-  configs reuse the traces of its jitted functions (tracing the episodes alone takes 10 s and more on CPU).
-  Frozen skills are read from their run folders anew each time."""
-  build = _cached_trainer.__wrapped__ if train_cfg.frozen_skills else _cached_trainer
-  return build(env_cls, env_cfg, train_cfg)
-
-
-def load_run(run_dir: str, checkpoint: str = "latest", near_start: float | None = 0.0, env_cls=None,
-             env_overrides: dict | None = None):
-  """(trainer, state, step): the run's trainer, rebuilt from its config.yaml, and its checkpoint.
-
-  env_cls: the env class to build the trainer on (default GraspEnv); a GraspEnv subclass that changes
-  what the policy's actions do probes a trained policy (benchmarks/claw_probe.py).
-
-  near_start: the env's share of episodes starting near the object, in the trainer's episodes
-  (evaluate, render); 0 (default): the paper's home starts, whatever the run trained on; None: as trained.
-  A number also turns off the held starts (env.held_start) the run may have trained with.
-
-  env_overrides: GraspConfig fields to change from the run's (e.g. {"finger_damping": 20.0}), checked
-  by GraspConfig itself; a field that changes the observation or action sizes cannot restore the run.
-  """
-  train_cfg, env_cfg = run_configs(run_dir, checkpoint, near_start, env_overrides)
-
-  import jax
-
-  from hrl_mjx.checkpoint import Checkpointer
-  from hrl_mjx.envs import GraspEnv
-
-  enable_compilation_cache()
-  trainer = _trainer(env_cls or GraspEnv, env_cfg, train_cfg)
-  ckpt = Checkpointer(run_dir)
-  state, step = ckpt.restore(jax.eval_shape(trainer.init, jax.random.PRNGKey(train_cfg.seed)), which=checkpoint)
-  ckpt.close()
-  return trainer, state, step
+from hrl_mjx.cli import CONFIG_DIR, UsageError
+from hrl_mjx.config import is_int
+from hrl_mjx.runs import check_run, load_run, run_configs  # noqa: F401 (run_configs: for the benchmarks)
 
 
 def enclosed_steps(info: dict, enclosed_width: float):

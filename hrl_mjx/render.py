@@ -17,12 +17,10 @@ import warnings
 import hydra
 from omegaconf import DictConfig, OmegaConf
 
+from hrl_mjx.cli import CONFIG_DIR, UsageError, enable_compilation_cache
 from hrl_mjx.config import is_int, is_number
-from hrl_mjx.evaluate import check_run, load_run
-from hrl_mjx.train import CONFIG_DIR, UsageError, enable_compilation_cache
-
-# The scene file of hrl_mjx.envs.grasp.ASSET, named here so that checking camera= imports no JAX.
-SCENE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "envs", "assets", "arm_claw.xml")
+from hrl_mjx.runs import check_run, load_run
+from hrl_mjx.tasks.grasp import SCENE  # the grasp scene, whose cameras `camera=` names (no JAX imported)
 FREE_CAMERA = "free"  # MuJoCo's default free camera, looking at the whole model
 MAX_SIZE = 4096
 

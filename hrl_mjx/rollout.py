@@ -96,9 +96,56 @@ def _pick(deterministic, mode: Callable, sample: Callable):
   return jnp.where(deterministic, mode(), sample())
 
 
+def step_alpha(cfg: TrainConfig, alpha_window: jax.Array, t: jax.Array) -> jax.Array:
+  """The worker's alpha at step t of its episode: the manager's (hierarchical), else flat mode's fixed or
+  scheduled one."""
+  if cfg.hierarchical:
+    return alpha_window
+  if cfg.flat_alpha_schedule == "linear":
+    return 1.0 - t.astype(jnp.float32) / cfg.episode_length
+  return jnp.full(t.shape, cfg.flat_alpha)
+
+
+def manager_act(manager: Level, cfg: TrainConfig, params, normalizer, obs, t, key, deterministic, bias):
+  """The manager's decision at a window start: (alpha_raw, its log-prob, alpha after the bias of section 4).
+  bias: (b, N)."""
+  dist = manager.dist(params, normalize(cfg, normalizer, obs))
+  alpha_raw = _pick(deterministic, lambda: manager.mode(dist), lambda: manager.sample(key, dist))
+  log_prob = manager.log_prob(alpha_raw, dist)
+  alpha = rewards.biased_alpha(alpha_raw, t, bias[1], bias[0])  # b = 0: alpha itself
+  return alpha_raw, log_prob, alpha
+
+
+def worker_act(worker: Level, cfg: TrainConfig, params, normalizer, obs, alpha, key, deterministic):
+  """The worker's action for raw observations `obs` and the step's alpha: (action, log-prob)."""
+  # Frozen skills normalise the observation with their own statistics.
+  x = obs if cfg.frozen_skills else normalize(cfg, normalizer, obs)
+  dist = worker.dist(params, worker_input(cfg, x, alpha))
+  action = _pick(deterministic, lambda: worker.mode(dist), lambda: worker.sample(key, dist))
+  return action, worker.log_prob(action, dist)
+
+
+def uses_subtasks(cfg: TrainConfig) -> bool:
+  """Whether a run reads the env's sub-task rewards: the worker's or the manager's reward is eq. 17's blend."""
+  return cfg.worker_reward == "blended" or cfg.manager_reward == "blended"
+
+
+def blended_subtasks(env: Env, cfg: TrainConfig) -> tuple[str, str] | None:
+  """The two sub-tasks that eq. 17 blends, by name (alpha weighs the first): `env.subtask_names`. None
+  where the run reads no sub-task reward; ValueError where the env names other than two."""
+  if not uses_subtasks(cfg):
+    return None
+  names = tuple(getattr(env, "subtask_names", ()))
+  if len(names) != 2:
+    raise ValueError(f"the env {type(env).__name__} names {len(names)} sub-tasks ({', '.join(names) or 'none'} in "
+                     "env.subtask_names): a blended reward needs two (train it with mode=flat flat_reward=task)")
+  return names
+
+
 def make_rollout(env: Env, cfg: TrainConfig, worker: Level, manager: Level | None):
   """rollout(worker_params, manager_params, normalizer, runner, key, deterministic, windows, ...)."""
   num_envs = cfg.envs
+  pair = blended_subtasks(env, cfg)
 
   def reset_ended(runner: Runner, key) -> Runner:
     def reset(r: Runner) -> Runner:
@@ -109,13 +156,6 @@ def make_rollout(env: Env, cfg: TrainConfig, worker: Level, manager: Level | Non
                     jnp.where(e[:, None], 0.0, r.ep_flags), jnp.where(e, 0.0, r.ep_alpha_sum), r.ep_alpha_start)
     # A reset costs kinematics and collision (GraspEnv._placed): run it only when some episode ended.
     return jax.lax.cond(jnp.any(runner.ended), reset, lambda r: r, runner)
-
-  def step_alpha(alpha_window, t):
-    if cfg.hierarchical:
-      return alpha_window
-    if cfg.flat_alpha_schedule == "linear":
-      return 1.0 - t.astype(jnp.float32) / cfg.episode_length
-    return jnp.full(t.shape, cfg.flat_alpha)
 
   def rollout(worker_params, manager_params, normalizer, runner: Runner, key, deterministic=False,
               windows: int = cfg.windows_per_iter, record_physics: bool = False, bias=None):
@@ -130,17 +170,13 @@ def make_rollout(env: Env, cfg: TrainConfig, worker: Level, manager: Level | Non
     def worker_step(carry, key):
       r, alpha_window = carry
       state, active = r.env_state, ~r.ended
-      alpha = step_alpha(alpha_window, r.t)
-      # Frozen skills normalise the observation with their own statistics.
-      obs = state.obs if cfg.frozen_skills else normalize(cfg, normalizer, state.obs)
-      dist = worker.dist(worker_params, worker_input(cfg, obs, alpha))
-      action = _pick(deterministic, lambda: worker.mode(dist), lambda: worker.sample(key, dist))
-      log_prob = worker.log_prob(action, dist)
+      alpha = step_alpha(cfg, alpha_window, r.t)
+      action, log_prob = worker_act(worker, cfg, worker_params, normalizer, state.obs, alpha, key, deterministic)
       nstate = tree_where(active, jax.vmap(env.step)(state, action), state)
       r_task = nstate.reward
-      if cfg.worker_reward == "blended" or cfg.manager_reward == "blended":
+      if pair is not None:
         sub = nstate.info["subtask_rewards"]
-        r_blend = rewards.blend_rewards(alpha, sub[:, 0], sub[:, 1])
+        r_blend = rewards.blend_rewards(alpha, sub[pair[0]], sub[pair[1]])
       else:
         r_blend = jnp.zeros_like(r_task)
       live = active.astype(jnp.float32)
@@ -173,10 +209,8 @@ def make_rollout(env: Env, cfg: TrainConfig, worker: Level, manager: Level | Non
       r = reset_ended(r, k_reset)
       obs = r.env_state.obs
       if cfg.hierarchical:
-        dist = manager.dist(manager_params, normalize(cfg, normalizer, obs))
-        alpha_raw = _pick(deterministic, lambda: manager.mode(dist), lambda: manager.sample(k_manager, dist))
-        log_prob = manager.log_prob(alpha_raw, dist)
-        alpha = rewards.biased_alpha(alpha_raw, r.t, bias_after, alpha_bias)  # b = 0: alpha itself
+        alpha_raw, log_prob, alpha = manager_act(manager, cfg, manager_params, normalizer, obs, r.t, k_manager,
+                                                 deterministic, (alpha_bias, bias_after))
       else:
         alpha_raw = log_prob = alpha = jnp.zeros(num_envs)
       (r, _), (wb, m_rewards) = jax.lax.scan(worker_step, (r, alpha), jax.random.split(k_steps, cfg.tau))

@@ -1,13 +1,16 @@
 """The hierarchical PPO/GAE trainer: one jit-compiled iteration = rollout + GAE + PPO for both levels.
 
-`make_trainer(env, cfg)` gives pure functions over a named `TrainState`; `train(key)` scans the
-iterations and is pure enough to vmap over seeds. The CLI (hrl_mjx.train) drives `iteration` from
-a Python loop that only logs and checkpoints.
+`train(task, config, progress_fn) -> (make_policy, params, metrics)` trains in memory, as brax's agents
+do; the CLI (hrl_mjx.train) calls it and adds run folders and checkpoints. `make_trainer(env, cfg)` gives
+the pure functions underneath, over a named `TrainState`; its `train(key)` scans the iterations and is
+pure enough to vmap over seeds.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
+import time
 from typing import Any, Callable
 
 import jax
@@ -17,9 +20,11 @@ from brax.envs.base import Env
 from brax.training.acme import running_statistics
 from flax import struct
 
+from hrl_mjx import distributed, tasks
 from hrl_mjx.agents import networks, ppo
 from hrl_mjx.config import TrainConfig
-from hrl_mjx.rollout import EPISODE_FLAGS, ManagerBatch, Runner, WorkerBatch, init_runner, make_rollout, normalize, worker_input
+from hrl_mjx.rollout import (EPISODE_FLAGS, ManagerBatch, Runner, WorkerBatch, init_runner, make_rollout, manager_act,
+                             normalize, step_alpha, worker_act, worker_input)
 
 
 @struct.dataclass
@@ -143,17 +148,23 @@ def episode_metrics(wb: WorkerBatch) -> dict:
           "episode_alpha_end": mean(wb.alpha)}
   if "hand_object_dist" in wb.info:
     out["hand_object_dist"] = ppo.masked_mean(wb.info["hand_object_dist"], wb.mask)
+  # Each sub-task's reward by name, the mean over the iteration's live steps (whatever the worker was paid).
+  out |= {f"subtask_{k}": ppo.masked_mean(v, wb.mask) for k, v in wb.info.get("subtask_rewards", {}).items()}
   return out
 
 
-def make_trainer(env: Env, cfg: TrainConfig, shard_minibatches: Callable | None = None) -> Trainer:
-  """`shard_minibatches`: see _ppo_update; None (one device) leaves the program as it is."""
-  obs_size = env.observation_size
-  if cfg.frozen_skills:  # Klimek et al.: two pre-trained flat runs act in turn; only the manager learns
-    from hrl_mjx import skills
+def make_trainer(env: Env, cfg: TrainConfig, shard_minibatches: Callable | None = None,
+                 worker: networks.Level | None = None) -> Trainer:
+  """`shard_minibatches`: see _ppo_update; None (one device) leaves the program as it is.
 
-    worker = skills.switch_worker(skills.load_skill(cfg.reacher_run), skills.load_skill(cfg.gripper_run))
-  else:
+  `worker`: a frozen worker Level that acts and is not trained (Klimek et al.'s skills, which the app loads:
+  hrl_mjx.skills); required where cfg.frozen_skills, refused elsewhere. None: a fresh worker network.
+  """
+  obs_size = env.observation_size
+  if cfg.frozen_skills != (worker is not None):
+    raise ValueError("make_trainer: a frozen worker goes with reacher_run and gripper_run set, and only then "
+                     f"(frozen_skills={cfg.frozen_skills}, worker given: {worker is not None})")
+  if worker is None:
     worker = networks.make_worker(obs_size + int(cfg.sees_alpha), env.action_size, cfg.worker_hidden, cfg.init_log_std,
                                   cfg.worker_mean, cfg.log_std_min)
   manager = networks.make_manager(obs_size, cfg.manager_hidden, cfg.manager_action) if cfg.hierarchical else None
@@ -262,3 +273,128 @@ def make_trainer(env: Env, cfg: TrainConfig, shard_minibatches: Callable | None 
     return train_from(init(key))
 
   return Trainer(cfg, env, worker, manager, init, iteration, rollout, evaluate, train, train_from, start)
+
+
+# --- the in-memory API ----------------------------------------------------------------------------
+
+
+class TrainingDiverged(RuntimeError):
+  """A non-finite loss or parameter: training stops at that iteration."""
+
+
+@struct.dataclass
+class PolicyParams:
+  """What acting needs (brax's `params`): both levels' parameters, the observation statistics and the bias
+  (b, N) of section 4. Its fields are named as TrainState's, so either one plays episodes (Trainer.evaluate)."""
+
+  worker_params: Any
+  manager_params: Any
+  normalizer: running_statistics.RunningStatisticsState
+  alpha_bias: jax.Array
+  bias_after: jax.Array
+
+
+def policy_params(state: TrainState) -> PolicyParams:
+  return PolicyParams(state.worker_params, state.manager_params, state.normalizer, state.alpha_bias, state.bias_after)
+
+
+@struct.dataclass
+class PolicyCarry:
+  """What the hierarchical policy remembers between steps, [B] each: the window's alpha, steps since reset."""
+
+  alpha: jax.Array
+  t: jax.Array
+
+
+def policy_factory(trainer: Trainer) -> Callable:
+  """make_policy(params, deterministic=True) -> policy(obs, key, carry=None) -> (action, carry).
+
+  obs: [B, obs] raw observations (the policy normalises them). carry None starts every episode afresh; pass
+  back the carry it returned, and None (or a fresh one) after a reset. The manager decides every tau steps
+  of an episode (flat runs: the config's fixed or scheduled alpha), the worker acts every step.
+  """
+  cfg, worker, manager = trainer.cfg, trainer.worker, trainer.manager
+
+  def make_policy(params, deterministic: bool = True):
+    def policy(obs, key, carry: PolicyCarry | None = None):
+      batch = obs.shape[:-1]
+      if carry is None:
+        carry = PolicyCarry(jnp.zeros(batch), jnp.zeros(batch, jnp.int32))
+      k_manager, k_worker = jax.random.split(key)
+      alpha = carry.alpha
+      if manager is not None:
+        _, _, decided = manager_act(manager, cfg, params.manager_params, params.normalizer, obs, carry.t, k_manager,
+                                    deterministic, (params.alpha_bias, params.bias_after))
+        alpha = jnp.where(carry.t % cfg.tau == 0, decided, alpha)
+      alpha = step_alpha(cfg, alpha, carry.t)
+      action, _ = worker_act(worker, cfg, params.worker_params, params.normalizer, obs, alpha, k_worker, deterministic)
+      return action, PolicyCarry(alpha, carry.t + 1)
+    return policy
+  return make_policy
+
+
+def train_config(config: TrainConfig | dict | None, env) -> TrainConfig:
+  """`config` as a checked TrainConfig: a TrainConfig as it is, or a dict of TrainConfig fields (defaults for
+  the rest); episode_length from the env where it has one and the dict does not say."""
+  if isinstance(config, TrainConfig):
+    return config
+  values = dict(config or {})
+  if "episode_length" not in values and isinstance(getattr(env, "episode_length", None), int):
+    values["episode_length"] = env.episode_length
+  return TrainConfig.from_dict(values)
+
+
+def train(task, config: TrainConfig | dict | None = None, progress_fn: Callable[[int, dict], None] | None = None, *,
+          devices: list | None = None, worker: networks.Level | None = None,
+          start_fn: Callable[[TrainState], TrainState] | None = None,
+          iteration_fn: Callable[[TrainState, dict], bool] | None = None):
+  """Train in memory: returns (make_policy, params, metrics), as brax's `ppo.train`.
+
+  task: a registered task name (hrl_mjx.tasks.names()), "pkg.module:Attr", or a brax Env.
+  config: a TrainConfig, or a dict of its fields. progress_fn(env_steps, row) is called with every logged row
+  (every config.log_every iterations and the last); metrics is the list of those rows (host floats).
+  make_policy(params, deterministic=True) gives the acting policy (see policy_factory).
+
+  devices: the devices to split the envs over (default: all local devices). worker: a frozen worker (see
+  make_trainer). start_fn(state) -> state runs once before the first iteration (the CLI restores a checkpoint
+  there); iteration_fn(state, row) after each iteration, True stops training (the CLI checkpoints there).
+  Raises TrainingDiverged at a non-finite loss or parameter.
+  """
+  env = tasks.load(task) if isinstance(task, str) else task
+  cfg = train_config(config, env)
+  devices = distributed.select_devices(None) if devices is None else devices
+  distributed.check_batch(cfg, len(devices))
+  dp = distributed.data_parallel(lambda shard: make_trainer(env, cfg, shard, worker), devices)
+  state = dp.init(jax.random.PRNGKey(cfg.seed))
+  if start_fn is not None:
+    state = start_fn(state)
+  per_iter, rows, episodes = cfg.steps_per_iter, [], 0.0
+  last = time.perf_counter()
+  for it in range(int(state.iteration), cfg.num_iterations):
+    state, metrics = dp.iteration(state)
+    metrics = jax.device_get(metrics)
+    now = time.perf_counter()
+    elapsed, last = now - last, now
+    episodes += float(metrics["episodes"])
+    row = {"iteration": it + 1, "env_steps": (it + 1) * per_iter, "episodes": episodes,
+           "sps": per_iter / elapsed, "wall_s": elapsed}
+    row |= {k: float(v) for k, v in metrics.items() if k != "episodes"}
+    bad = [k for k in row if k.endswith("_loss") and not math.isfinite(row[k])]
+    bad += ["parameters"] if row["params_finite"] != 1.0 else []
+    if bad:
+      raise TrainingDiverged(f"non-finite {bad[0]} at iteration {it + 1}: training stopped")
+    if (it + 1) % cfg.log_every == 0 or it + 1 == cfg.num_iterations:
+      rows.append(row)
+      if progress_fn is not None:
+        progress_fn(row["env_steps"], row)
+    if iteration_fn is not None and iteration_fn(state, row):
+      break
+  return policy_factory(dp.trainer), policy_params(state), rows
+
+
+def play(env, config: TrainConfig, params, episodes: int, key: jax.Array, *, sample: bool = False,
+         physics: bool = False, worker: networks.Level | None = None):
+  """`episodes` evaluation episodes of the policy of `params` from fresh resets, in parallel: the
+  (WorkerBatch, ManagerBatch) of Trainer.evaluate ([episode_length, episodes] and [windows, episodes])."""
+  trainer = make_trainer(env, config, worker=worker)
+  return jax.jit(trainer.evaluate, static_argnums=(2, 3, 4))(params, key, episodes, physics, sample)

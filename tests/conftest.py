@@ -16,7 +16,7 @@ from hrl_mjx.train import enable_compilation_cache  # noqa: E402
 
 enable_compilation_cache()
 
-from hrl_mjx.envs import GraspEnv  # noqa: E402
+from hrl_mjx.tasks.grasp import GraspEnv  # noqa: E402
 
 BATCH = 8  # envs in the shared batched functions
 

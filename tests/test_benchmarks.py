@@ -315,7 +315,7 @@ def test_tf32_training_rounds_networks_gradients_and_physics_but_not_a_highest_p
 
   from benchmarks.tf32_probe import at_default_precision, emulate_tf32
   from cli_utils import TINY
-  from hrl_mjx.envs import GraspEnv
+  from hrl_mjx.tasks.grasp import GraspEnv
   from hrl_mjx.train import build_configs, compose
   from hrl_mjx.trainer import make_trainer
 
@@ -572,7 +572,7 @@ def test_exp1_and_exp2_in_one_vmapped_program_train_as_in_their_own(tmp_path):
 
   from benchmarks.tau_sweep import program_difference, with_bias
   from hrl_mjx.config import TrainConfig
-  from hrl_mjx.envs.grasp import default_config
+  from hrl_mjx.tasks.grasp.env import default_config
   from hrl_mjx.trainer import make_trainer
   from toy_env import CountingEnv
 

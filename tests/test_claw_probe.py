@@ -82,8 +82,8 @@ def test_lift_override_raises_a_held_box_that_the_plain_env_leaves_down():
   straight up, so the box rises with it; the plain env, given the same no-move actions, leaves it where it
   started or lower (it slips down the pads by about 1.5 cm). A trigger on the wrong step or a move on the
   wrong axis would break one of the two."""
-  from hrl_mjx.envs import GraspEnv
-  from hrl_mjx.envs.grasp import GraspConfig
+  from hrl_mjx.tasks.grasp import GraspEnv
+  from hrl_mjx.tasks.grasp.env import GraspConfig
 
   cfg = GraspConfig(action_mode="cartesian", held_start=1.0, held_height=0.02, episode_length=20)
   action = jax.numpy.array([0.0, 0.0, 0.0, -1.0])  # no move, claw shut

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from hrl_mjx import rewards
-from hrl_mjx.envs import GraspConfig, GraspEnv, default_config
-from hrl_mjx.envs.grasp import NUM_ARM_JOINTS, WORKSPACE_LO
-from hrl_mjx.envs.scripted import scripted_action
+from hrl_mjx.tasks.grasp import GraspConfig, GraspEnv, default_config
+from hrl_mjx.tasks.grasp.env import NUM_ARM_JOINTS, WORKSPACE_LO
+from hrl_mjx.tasks.grasp.scripted import scripted_action
 
 from conftest import BATCH
 
@@ -42,7 +42,8 @@ def test_shapes_and_finite(env, rollout):
   for state in (rollout[0], rollout[-1]):
     assert state.obs.shape == (BATCH, env.observation_size)
     assert state.reward.shape == state.done.shape == (BATCH,)
-    assert state.info["subtask_rewards"].shape == (BATCH, 2)
+    assert tuple(state.info["subtask_rewards"]) == env.subtask_names == ("reacher", "gripper")  # by name
+    assert all(r.shape == (BATCH,) for r in state.info["subtask_rewards"].values())
     for leaf in jax.tree.leaves((state.obs, state.reward, state.metrics, state.info["subtask_rewards"])):
       assert np.all(np.isfinite(leaf))
     for key in ("hand_object_dist", "finger_dist", "object_height", "reached", "grasped", "lifted", "success"):
@@ -54,11 +55,11 @@ def test_subtask_rewards_in_rollout(env, rollout):
   cfg = env.config
   for state in rollout[1:]:
     m, sub, xpos = state.metrics, state.info["subtask_rewards"], state.pipeline_state.site_xpos
-    np.testing.assert_allclose(sub[:, 0], -m["hand_object_dist"], rtol=1e-6)
+    np.testing.assert_allclose(sub["reacher"], -m["hand_object_dist"], rtol=1e-6)
     hand, obj, ft1, ft2 = (xpos[:, env.mj_model.site(n).id] for n in ("hand", "object", "fingertip1", "fingertip2"))
     np.testing.assert_allclose(np.linalg.norm(hand - obj, axis=-1), m["hand_object_dist"], rtol=1e-5)
     expected = rewards.gripper_reward(hand, obj, ft1, ft2, cfg.c1, cfg.c2, cfg.c3, cfg.reach_eps)
-    np.testing.assert_allclose(sub[:, 1], expected, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(sub["gripper"], expected, rtol=1e-5, atol=1e-6)
 
 
 def test_observation_progress_counts_episode(env, rollout):
@@ -191,8 +192,14 @@ def test_cartesian_actions_move_the_hand_and_grasp():
   cfg = env.config
   expected = (rewards.gripper_reward(hand, obj, ft1, ft2, cfg.c1, cfg.c2, cfg.c3, cfg.reach_eps)
               + 1.5 * m["reward_grasp"] + 3.0 * m["reward_lift"])
-  np.testing.assert_allclose(state.info["subtask_rewards"][:, 1], expected, rtol=1e-5, atol=1e-6)
+  np.testing.assert_allclose(state.info["subtask_rewards"]["gripper"], expected, rtol=1e-5, atol=1e-6)
   assert float(m["reward_lift"].min()) == 1.0
+
+
+def env_names(state) -> list[str]:
+  names = sorted(state.info["subtask_rewards"])
+  assert names == ["gripper", "reacher"]
+  return names
 
 
 def test_move_and_wall_costs_charge_every_reward():
@@ -209,8 +216,9 @@ def test_move_and_wall_costs_charge_every_reward():
   assert np.all(np.asarray(a.info["hand_target"][:, 2]) > WORKSPACE_LO[2] + 0.02)  # no move here reaches a wall
   cost = 0.1 * np.sum(np.clip(np.asarray(action[:, :3]), -1, 1) ** 2, axis=1)
   np.testing.assert_allclose(np.asarray(a.reward) - np.asarray(b.reward), cost, rtol=1e-5, atol=1e-6)
-  np.testing.assert_allclose(np.asarray(a.info["subtask_rewards"] - b.info["subtask_rewards"]),
-                             np.stack([cost, cost], 1), rtol=1e-5, atol=1e-6)
+  for name in env_names(a):
+    np.testing.assert_allclose(np.asarray(a.info["subtask_rewards"][name] - b.info["subtask_rewards"][name]), cost,
+                               rtol=1e-5, atol=1e-6)
   np.testing.assert_array_equal(a.pipeline_state.qpos, b.pipeline_state.qpos)
   with pytest.raises(ValueError, match="env.move_cost=0.1 is invalid: must be >= 0, and 0 unless action_mode=cartesian"):
     GraspConfig(move_cost=0.1)
@@ -221,8 +229,9 @@ def test_move_and_wall_costs_charge_every_reward():
   a, c = free_step(low, action), costly_step(low, action)
   wall = np.array([0.5 * 0.8 ** 2, 0, 0, 0])
   np.testing.assert_allclose(np.asarray(a.reward - c.reward), cost + wall, atol=1e-5)
-  np.testing.assert_allclose(np.asarray(a.info["subtask_rewards"] - c.info["subtask_rewards"]),
-                             np.stack([cost + wall] * 2, 1), atol=1e-5)
+  for name in env_names(a):
+    np.testing.assert_allclose(np.asarray(a.info["subtask_rewards"][name] - c.info["subtask_rewards"][name]),
+                               cost + wall, atol=1e-5)
 
 
 @pytest.fixture(scope="module")

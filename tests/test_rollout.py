@@ -146,7 +146,7 @@ def test_grasp_rollout_reward_is_eq17_exactly(trained):
   trainer, state, _ = load_run(trained)
   run = jax.jit(trainer.evaluate, static_argnums=(2, 3))
   wb, _ = run(state, jax.random.PRNGKey(2), 3, False, jnp.asarray(True))
-  sub = np.asarray(wb.info["subtask_rewards"])
+  sub = np.stack([np.asarray(wb.info["subtask_rewards"][k]) for k in trainer.env.subtask_names], -1)  # by name
   alpha = np.asarray(wb.alpha)
   tau, steps = trainer.cfg.tau, alpha.shape[0]
   assert alpha.shape == (trainer.cfg.episode_length, 3) and steps % tau == 0

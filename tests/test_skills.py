@@ -11,10 +11,10 @@ from omegaconf import OmegaConf
 from hrl_mjx.agents import networks
 from hrl_mjx.checkpoint import Checkpointer
 from hrl_mjx.config import ConfigError, TrainConfig
-from hrl_mjx.envs import GraspEnv
+from hrl_mjx.tasks.grasp import GraspEnv
 from hrl_mjx.rollout import normalize, worker_input
-from hrl_mjx.skills import load_skill
-from hrl_mjx.train import UsageError, build_configs, compose
+from hrl_mjx.cli import UsageError, build_configs, compose
+from hrl_mjx.runs import check_skills, frozen_worker, load_skill
 from hrl_mjx.trainer import make_trainer
 
 from cli_utils import TINY, cli
@@ -72,7 +72,7 @@ def klimek(tmp_path_factory):
   reacher, gripper = _skill_run(str(root / "reacher"), 1.0, 1), _skill_run(str(root / "gripper"), 0.0, 2)
   cfg = compose(["experiment=klimek", *TINY, f"reacher_run={reacher}", f"gripper_run={gripper}"])
   train_cfg, env_cfg = build_configs(cfg)
-  trainer = make_trainer(GraspEnv(env_cfg), train_cfg)
+  trainer = make_trainer(GraspEnv(env_cfg), train_cfg, worker=frozen_worker(train_cfg))
   return trainer, load_skill(reacher), load_skill(gripper), root
 
 
@@ -106,17 +106,29 @@ def test_klimek_iteration_trains_the_manager_only(klimek):
   assert float(metrics["alpha_std"]) > 0.3  # hard choices: alpha is 0 or 1, never in between
 
 
+def checked(overrides):
+  check_skills(*build_configs(compose(overrides)))
+
+
+def test_a_frozen_worker_goes_with_skill_runs_only(klimek):
+  trainer = klimek[0]
+  with pytest.raises(ValueError, match="frozen worker"):
+    make_trainer(trainer.env, trainer.cfg)  # skills named, none handed over
+  with pytest.raises(ValueError, match="frozen worker"):
+    make_trainer(trainer.env, TrainConfig(), worker=trainer.worker)
+
+
 def test_skill_runs_are_checked_before_compiling(klimek, trained):
   root = klimek[3]
   with pytest.raises(UsageError, match="reacher_run=.*must be a flat run"):
-    build_configs(compose(["experiment=klimek", *TINY, f"reacher_run={trained}", f"gripper_run={root / 'gripper'}"]))
+    checked(["experiment=klimek", *TINY, f"reacher_run={trained}", f"gripper_run={root / 'gripper'}"])
   with pytest.raises(UsageError, match="reacher_run=.*flat_alpha=1.0"):  # the two swapped
-    build_configs(compose(["experiment=klimek", *TINY, f"reacher_run={root / 'gripper'}", f"gripper_run={root / 'reacher'}"]))
+    checked(["experiment=klimek", *TINY, f"reacher_run={root / 'gripper'}", f"gripper_run={root / 'reacher'}"])
   with pytest.raises(UsageError, match="reacher_run=.*env.episode_length is 50"):
-    build_configs(compose(["experiment=klimek", *TINY, "env.episode_length=40", f"reacher_run={root / 'reacher'}",
-                           f"gripper_run={root / 'gripper'}"]))
+    checked(["experiment=klimek", *TINY, "env.episode_length=40", f"reacher_run={root / 'reacher'}",
+            f"gripper_run={root / 'gripper'}"])
   with pytest.raises(UsageError, match="gripper_run=.*must be a run folder"):
-    build_configs(compose(["experiment=klimek", *TINY, f"reacher_run={root / 'reacher'}", f"gripper_run={root / 'nope'}"]))
+    checked(["experiment=klimek", *TINY, f"reacher_run={root / 'reacher'}", f"gripper_run={root / 'nope'}"])
   proc = cli("hrl_mjx.train", "experiment=klimek", f"run_dir={root / 'k'}", check=False)
   lines = [line for line in proc.stderr.splitlines() if line.strip()]
   assert proc.returncode == 2 and lines == ["error: reacher_run is required: pass reacher_run=<the run folder of "

@@ -1,7 +1,7 @@
 """A tiny brax Env for trainer tests: fast to compile, with terminations at chosen steps.
 
 obs = (steps since reset, env's termination step, 1); reward = 1 per step; env b terminates after
-`term_at[b]` steps (0: never). It also exposes subtask_rewards = (-1, +1) so hierarchical mode runs.
+`term_at[b]` steps (0: never). It also exposes sub-task rewards first = -1, second = +1 so hierarchical mode runs.
 """
 
 import jax.numpy as jnp
@@ -9,6 +9,8 @@ from brax.envs.base import Env, State
 
 
 class CountingEnv(Env):
+  subtask_names = ("first", "second")
+
   def __init__(self, term_at):
     self.term_at = jnp.asarray(term_at, jnp.float32)
 
@@ -28,7 +30,7 @@ class CountingEnv(Env):
     # vmapped: the env index rides in the key's first word
     idx = rng[0].astype(jnp.int32) % self.term_at.shape[0]
     obs = jnp.array([0.0, self.term_at[idx], 1.0])
-    return State(None, obs, jnp.zeros(()), jnp.zeros(()), {}, {"subtask_rewards": jnp.array([-1.0, 1.0])})
+    return State(None, obs, jnp.zeros(()), jnp.zeros(()), {}, {"subtask_rewards": {"first": -jnp.ones(()), "second": jnp.ones(())}})
 
   def step(self, state, action):
     count = state.obs[0] + 1

@@ -6,7 +6,7 @@ Used by the tests and the examples; a jnp function of the state, so it jits and 
 import jax.numpy as jnp
 from brax.envs.base import State
 
-from hrl_mjx.envs.grasp import NUM_ARM_JOINTS, GraspEnv, arm_ik
+from hrl_mjx.tasks.grasp.env import NUM_ARM_JOINTS, GraspEnv, arm_ik
 
 # Phase ends in seconds: approach above the object, descend, close the claw, lift.
 APPROACH, DESCEND, CLOSE = 1.0, 1.8, 2.3

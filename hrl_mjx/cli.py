@@ -1,0 +1,255 @@
+"""The app's config layer: Hydra structured configs built from the dataclasses, composition and checks.
+
+Every default lives in one dataclass: TrainConfig (top-level and algo.* keys), the task's own config
+(env.*, hrl_mjx.tasks), RunKeys below (where a run goes). They are registered with Hydra's ConfigStore,
+so the YAML under hrl_mjx/configs/ holds only the defaults list, the presets and Hydra's settings, and
+OmegaConf checks each value's type against the dataclass (a bool takes true/false, yes/no, on/off).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import re
+import sys
+import typing
+from typing import Any, Optional
+
+from hydra.core.config_store import ConfigStore
+from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import InterpolationResolutionError, OmegaConfBaseException
+
+from hrl_mjx import tasks
+from hrl_mjx.config import ConfigError, LaunchConfig, TrainConfig
+
+CONFIG_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "configs")  # shipped inside the package
+DEFAULT_TASK = "grasp"
+# TrainConfig's fields at the top level of the config; the rest (but episode_length, the task's) under algo.
+TRAIN_KEYS = ("tau", "envs", "total_steps", "seed", "mode", "alpha_bias", "bias_after", "lr", "manager_lr",
+              "manager_reward", "manager_action", "reacher_run", "gripper_run", "worker_sees_alpha", "flat_reward",
+              "flat_alpha", "flat_alpha_schedule", "log_every", "checkpoint_every")
+ALGO_KEYS = tuple(f.name for f in dataclasses.fields(TrainConfig) if f.name not in TRAIN_KEYS + ("episode_length",))
+RUN_KEYS = ("task", "run_dir", "resume", "overwrite")
+LAUNCH_KEYS = ("devices", "distributed")  # where to train; resume takes them from the current command
+GROUPS = ("env", "algo", "experiment")
+
+
+class UsageError(ValueError):
+  """Bad input found before any compilation; the entry points print it as one line and exit with code 2."""
+
+
+# Where a resumed run lives: the resumed folder, else run_dir (used by hydra.run.dir).
+OmegaConf.register_new_resolver("hrl_run_dir", lambda resume, run_dir: resume or run_dir, replace=True)
+
+
+def _required(key: str, what: str):
+  """${hrl_required:KEY,WHAT} in a preset: a value the command line must give (yaml's ??? would not
+  override the default of the schema)."""
+  raise UsageError(f"{key} is required: pass {key}=<{what}>")
+
+
+OmegaConf.register_new_resolver("hrl_required", _required, replace=True)
+
+
+@dataclasses.dataclass
+class DistributedKeys:
+  """Several hosts: one process per host, all started with the same command (README: several GPUs)."""
+
+  coordinator_address: Optional[str] = "${oc.env:JAX_COORDINATOR_ADDRESS,null}"  # host:port of process 0; or env JAX_COORDINATOR_ADDRESS
+  num_processes: int = "${oc.decode:${oc.env:JAX_NUM_PROCESSES,1}}"  # processes in the run (1: one host); or env JAX_NUM_PROCESSES
+  process_id: int = "${oc.decode:${oc.env:JAX_PROCESS_ID,0}}"  # this process, 0 .. num_processes - 1 (0 writes the run folder); or env JAX_PROCESS_ID
+
+
+@dataclasses.dataclass
+class RunKeys:
+  """What a run is of and where it goes: not part of what the trainer computes."""
+
+  task: str = DEFAULT_TASK  # a registered task (hrl_mjx.tasks.names()) or pkg.module:Attr of your own
+  run_dir: str = "runs/${now:%Y-%m-%d_%H-%M-%S}"  # where config, metrics, TensorBoard events and checkpoints go
+  resume: Optional[str] = None  # a run folder to continue from its latest checkpoint (its config is reused)
+  overwrite: bool = False  # allow training into a run_dir that already holds a run
+  devices: Optional[int] = None  # data parallelism: null all local devices, N the first N; envs and minibatches must split evenly
+  distributed: DistributedKeys = dataclasses.field(default_factory=DistributedKeys)
+
+
+def _schema(name: str, keys: tuple[str, ...], base: tuple = ()) -> type:
+  """A (mutable) dataclass of TrainConfig's `keys`, with their types and defaults: Hydra's schema of them."""
+  hints = typing.get_type_hints(TrainConfig)
+  fields = {f.name: f for f in dataclasses.fields(TrainConfig)}
+  return dataclasses.make_dataclass(name, [(k, hints[k], dataclasses.field(default=fields[k].default)) for k in keys],
+                                    bases=base)
+
+
+AlgoKeys = _schema("AlgoKeys", ALGO_KEYS)
+TopKeys = _schema("TopKeys", TRAIN_KEYS, (RunKeys,))
+
+
+@dataclasses.dataclass
+class Schema(TopKeys):
+  env: Any = None  # the task's config (the env group)
+  algo: Any = None  # AlgoKeys (the algo group)
+
+
+def env_option(task: str) -> str:
+  """The env group's option of a task: its name, with what Hydra's override syntax would misread replaced."""
+  return re.sub(r"[^A-Za-z0-9_]", "_", task)
+
+
+def _editable(node: DictConfig) -> DictConfig:
+  OmegaConf.set_readonly(node, False)  # a frozen dataclass gives a read-only node; Hydra merges overrides into it
+  return node
+
+
+def register_configs() -> None:
+  """Register the schema and every registered task's config with Hydra (again after tasks.register)."""
+  cs = ConfigStore.instance()
+  cs.store(name="hrl_mjx_schema", node=Schema)
+  cs.store(group="algo", name="ppo", node=AlgoKeys)
+  for name in tasks.names():
+    default = tasks.get(name).default_config
+    node = _editable(OmegaConf.structured(default)) if default is not None else OmegaConf.create({})
+    cs.store(group="env", name=env_option(name), node=node)
+
+
+def with_task_option(overrides: list[str]) -> list[str]:
+  """The overrides with env=<the task's option> added where task=NAME is given and env= is not: the task's
+  config becomes the env group's default. Imports and registers a pkg.module:Attr task (UsageError if it
+  cannot)."""
+  task = next((o.split("=", 1)[1] for o in overrides if o.startswith("task=")), None)
+  if task is None:
+    return list(overrides)
+  try:
+    tasks.get(task)
+  except tasks.TaskError as e:
+    raise UsageError(str(e)) from None
+  register_configs()
+  if any(o.split("=", 1)[0] == "env" for o in overrides):
+    return list(overrides)
+  return list(overrides) + [f"env={env_option(task)}"]
+
+
+def compose(overrides: list[str] | None = None, config_name: str = "config") -> DictConfig:
+  """The composed config for command-line style overrides (for notebooks and tests)."""
+  from hydra import compose as hydra_compose
+  from hydra import initialize_config_dir
+
+  register_configs()
+  overrides = with_task_option(list(overrides or [])) if config_name == "config" else list(overrides or [])
+  with initialize_config_dir(config_dir=CONFIG_DIR, version_base=None):
+    return hydra_compose(config_name, overrides=overrides, return_hydra_config=False)
+
+
+def enable_compilation_cache() -> None:
+  """JAX's persistent compilation cache: a second run of the same shapes skips most compiling."""
+  import jax
+
+  path = os.environ.get("HRL_MJX_JAX_CACHE", os.path.expanduser("~/.cache/hrl_mjx/jax"))
+  jax.config.update("jax_compilation_cache_dir", path)
+  jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+  jax.config.update("jax_persistent_cache_min_entry_size_bytes", -1)
+
+
+def one_line(error: Exception) -> str:
+  """An OmegaConf or Hydra error as one line that names the key: 'env.c1: Value ... could not be converted'."""
+  inner = error
+  while inner is not None and not isinstance(inner, OmegaConfBaseException):
+    inner = inner.__cause__ or inner.__context__  # Hydra wraps OmegaConf's error: "Error merging override ..."
+  if inner is not None and getattr(inner, "full_key", None):
+    error = inner
+  if isinstance(error, OmegaConfBaseException):
+    message = (str(getattr(error, "msg", "") or error).strip().splitlines() or [type(error).__name__])[0]
+    key = getattr(error, "full_key", None)
+    return f"{key}: {message}" if key else message
+  text = str(error).strip() or str(error.__cause__ or "").strip() or type(error).__name__  # Hydra may wrap an empty one
+  return text.splitlines()[0]
+
+
+def task_config(task_name: str, values: dict) -> Any:
+  """The task's config with `values` (a composed or saved env node) in place of its defaults; UsageError naming
+  a key or value its config refuses."""
+  try:
+    task = tasks.get(task_name)
+    default = task.default_config
+    if default is None:
+      return tasks.config_with(task, None, **values)
+    kinds = {f.name: f.default for f in dataclasses.fields(default)}
+    values = {k: tuple(v) if isinstance(kinds.get(k), tuple) and isinstance(v, list) else v for k, v in values.items()}
+    return tasks.config_with(task, None, **values)
+  except tasks.TaskError as e:
+    raise UsageError(str(e)) from None
+  except TypeError as e:
+    raise UsageError(f"env: {e}") from None
+  except ValueError as e:
+    raise UsageError(str(e)) from None
+
+
+def build_configs(cfg: DictConfig):
+  """(TrainConfig, the task's config) from a composed or saved config; UsageError naming the offending key.
+  A run folder of an older version has no task key: it is of the grasp task."""
+  try:
+    raw = OmegaConf.to_container(cfg, resolve=True)
+  except InterpolationResolutionError as e:  # ${hrl_required:...} names a value the command line must give
+    inner = e
+    while inner is not None and not isinstance(inner, UsageError):
+      inner = inner.__cause__ or inner.__context__
+    if inner is None:
+      raise UsageError(one_line(e)) from None
+    raise inner from None
+  except OmegaConfBaseException as e:  # a value the schema's type refuses
+    raise UsageError(one_line(e)) from None
+  known = set(TRAIN_KEYS) | set(RUN_KEYS) | set(LAUNCH_KEYS) | set(GROUPS)
+  unknown = sorted(set(raw) - known)
+  if unknown:
+    raise UsageError(f"unknown key {unknown[0]!r}: allowed top-level keys are {', '.join(sorted(known - {'experiment'}))}")
+  env_cfg = task_config(raw.get("task") or DEFAULT_TASK, dict(raw.get("env") or {}))
+  values = {k: raw[k] for k in TRAIN_KEYS if k in raw} | dict(raw.get("algo") or {})
+  if isinstance(getattr(env_cfg, "episode_length", None), int):
+    values["episode_length"] = env_cfg.episode_length
+  try:
+    train_cfg = TrainConfig.from_dict(values)
+  except ConfigError as e:
+    raise UsageError(str(e)) from None
+  build_launch(cfg)
+  return train_cfg, env_cfg
+
+
+def build_launch(cfg: DictConfig) -> LaunchConfig:
+  """LaunchConfig (devices, multi-host settings) of a composed config; UsageError naming the key.
+  Run folders of older versions lack the keys: one process, all its devices."""
+  dist = OmegaConf.to_container(cfg.distributed, resolve=True) if cfg.get("distributed") is not None else {}
+  unknown = sorted(set(dist) - {"coordinator_address", "num_processes", "process_id"})
+  if unknown:
+    raise UsageError(f"unknown key 'distributed.{unknown[0]}': allowed are coordinator_address, num_processes, process_id")
+  launch = LaunchConfig(devices=cfg.get("devices"), **dist)
+  try:
+    launch.validate()
+  except ConfigError as e:
+    raise UsageError(str(e)) from None
+  return launch
+
+
+_MISSING = object()
+
+
+def unknown_override(base: DictConfig, argv: list[str]) -> str | None:
+  """The one-line error for the first `key=value` of argv whose key `base` lacks, else None."""
+  for arg in argv:
+    if arg.startswith("-") or "=" not in arg:
+      continue
+    key = arg.split("=", 1)[0]
+    if key.startswith(("+", "~", "hydra")) or key in GROUPS:
+      continue
+    if OmegaConf.select(base, key, default=_MISSING) is _MISSING:
+      parent = key.rsplit(".", 1)[0] if "." in key else None
+      node = OmegaConf.select(base, parent) if parent else base
+      allowed = ", ".join(sorted(str(k) for k in node)) if isinstance(node, DictConfig) else "none"
+      return f"unknown key {key!r}: allowed keys{' of ' + parent if parent else ''} are {allowed}"
+  return None
+
+
+def fail(error: Exception | str, code: int) -> None:
+  """One line on stderr, then exit at once: orbax's and tensorstore's background threads can print
+  tracebacks while the interpreter tears down after a failed restore."""
+  print(f"error: {error}", file=sys.stderr, flush=True)
+  sys.stdout.flush()
+  os._exit(code)

@@ -1,0 +1,200 @@
+"""Run folders: what one holds, checks of it, loading its trainer and checkpoint, its metrics CSV.
+
+A run folder holds config.yaml (the resolved config), metrics.csv, tb/ and checkpoints/{latest,best}.
+Klimek et al.'s frozen skills are run folders too: `frozen_worker` reads them into the worker Level
+that the trainer takes.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import functools
+import os
+
+from omegaconf import OmegaConf
+
+from hrl_mjx.cli import UsageError, build_configs, enable_compilation_cache
+from hrl_mjx.config import is_number
+
+RUN_MARKERS = ("metrics.csv", "checkpoints", "config.yaml")  # a folder holding any of these holds a run
+SAME_ENV = ("action_mode", "episode_length", "ctrl_dt", "sim_dt", "hand_step")  # what skills observe and do
+
+
+def holds_run(path: str) -> bool:
+  return os.path.isdir(path) and any(os.path.exists(os.path.join(path, m)) for m in RUN_MARKERS)
+
+
+def check_run(run_dir: str, checkpoint: str = "latest") -> None:
+  """UsageError unless `run_dir` holds a run with the named checkpoint (latest | best)."""
+  if checkpoint not in ("latest", "best"):
+    raise UsageError(f"checkpoint={checkpoint!r} is invalid: must be one of latest, best")
+  if not os.path.isfile(os.path.join(run_dir, "config.yaml")) or not os.path.isdir(
+      os.path.join(run_dir, "checkpoints", checkpoint)):
+    raise UsageError(f"run_dir={run_dir!r} is invalid: must be a run folder with config.yaml and checkpoints/{checkpoint}")
+
+
+def saved_config(run_dir: str):
+  """The run's config.yaml as (TrainConfig, task config, task name)."""
+  cfg = OmegaConf.load(os.path.join(run_dir, "config.yaml"))
+  train_cfg, env_cfg = build_configs(cfg)
+  return train_cfg, env_cfg, cfg.get("task") or "grasp"
+
+
+def check_run_dir(run_dir: str, resuming: bool, overwrite: bool) -> None:
+  if resuming:
+    latest = os.path.join(run_dir, "checkpoints", "latest")
+    if not os.path.isdir(latest) or not any(d.isdigit() for d in os.listdir(latest)):
+      raise UsageError(f"resume={run_dir!r} is invalid: it holds no checkpoint")
+  elif holds_run(run_dir) and not overwrite:
+    raise UsageError(f"run_dir={run_dir!r} already holds a run: pass resume={run_dir} to continue it, "
+                     "overwrite=true to train into it anyway, or another run_dir")
+
+
+# --- Klimek et al.'s frozen skills ------------------------------------------------------------------
+
+
+def check_skill_run(key: str, run_dir: str, env_cfg) -> None:
+  """UsageError unless `run_dir` holds a flat run trained on its own sub-task reward (reacher_run: alpha = 1,
+  gripper_run: alpha = 0) in an env that acts and observes as `env_cfg`."""
+  from hrl_mjx.skills import SKILL_ALPHA
+
+  def refuse(why):
+    raise UsageError(f"{key}={run_dir!r} is invalid: {why}")
+
+  try:
+    check_run(run_dir)
+    saved, saved_env, _ = saved_config(run_dir)
+  except UsageError as e:
+    refuse(f"must be a run folder with config.yaml and checkpoints/latest ({e})")
+  alpha = SKILL_ALPHA[key]
+  if saved.mode != "flat" or saved.flat_reward != "blended" or saved.flat_alpha_schedule != "constant" \
+      or saved.flat_alpha != alpha or saved.frozen_skills:
+    refuse(f"must be a flat run on its own reward (experiment=klimek_{key.split('_')[0]}: mode=flat "
+           f"flat_reward=blended flat_alpha={alpha})")
+  for k in SAME_ENV:
+    if getattr(saved_env, k) != getattr(env_cfg, k):
+      refuse(f"its env.{k} is {getattr(saved_env, k)}, this run's is {getattr(env_cfg, k)} (they must match)")
+
+
+def check_skills(train_cfg, env_cfg) -> None:
+  """The skill runs of a Klimek run (none to check elsewhere)."""
+  if train_cfg.frozen_skills:
+    for key in ("reacher_run", "gripper_run"):
+      check_skill_run(key, getattr(train_cfg, key), env_cfg)
+
+
+def load_skill(run_dir: str):
+  """The worker, config and latest params + normaliser of a flat run, on the host's default device."""
+  from hrl_mjx.skills import Skill
+
+  trainer, state, _ = load_run(run_dir, near_start=None)
+  return Skill(trainer.worker, trainer.cfg, {"params": state.worker_params, "normalizer": state.normalizer})
+
+
+def frozen_worker(train_cfg):
+  """The worker Level of a Klimek run's two skills (read from their folders), else None."""
+  if not train_cfg.frozen_skills:
+    return None
+  from hrl_mjx.skills import switch_worker
+
+  return switch_worker(load_skill(train_cfg.reacher_run), load_skill(train_cfg.gripper_run))
+
+
+# --- a run's trainer and checkpoint -----------------------------------------------------------------
+
+
+def run_configs(run_dir: str, checkpoint: str = "latest", near_start: float | None = 0.0,
+                env_overrides: dict | None = None):
+  """(train_cfg, env_cfg) that load_run builds its trainer from (see there); UsageError naming a bad value.
+
+  Nothing is compiled or loaded, so a caller can check every run before the first one is played.
+  """
+  check_run(run_dir, checkpoint)
+  train_cfg, env_cfg, _ = saved_config(run_dir)
+  if near_start is not None and hasattr(env_cfg, "near_start"):  # a grasp-like task's start states
+    if not is_number(near_start) or not 0.0 <= near_start <= 1.0:
+      raise UsageError(f"near_start={near_start!r} is invalid: must be in [0, 1] or null (as in training)")
+    env_cfg = dataclasses.replace(env_cfg, near_start=float(near_start), held_start=0.0)
+  if env_overrides:
+    try:
+      env_cfg = dataclasses.replace(env_cfg, **env_overrides)
+    except (TypeError, ValueError) as e:
+      raise UsageError(f"env: {e}") from None
+  return train_cfg, env_cfg
+
+
+@functools.lru_cache(maxsize=8)
+def _cached_trainer(make_env, env_cfg, train_cfg):
+  from hrl_mjx.trainer import make_trainer
+
+  return make_trainer(make_env(env_cfg), train_cfg)
+
+
+def _trainer(make_env, env_cfg, train_cfg):
+  """The trainer of these configs, one per process: evaluate() and render() called again on a run of the same
+  configs reuse the traces of its jitted functions (tracing the episodes alone takes 10 s and more on CPU).
+  Frozen skills are read from their run folders anew each time."""
+  if train_cfg.frozen_skills:
+    from hrl_mjx.trainer import make_trainer
+
+    return make_trainer(make_env(env_cfg), train_cfg, worker=frozen_worker(train_cfg))
+  return _cached_trainer(make_env, env_cfg, train_cfg)
+
+
+def load_run(run_dir: str, checkpoint: str = "latest", near_start: float | None = 0.0, env_cls=None,
+             env_overrides: dict | None = None):
+  """(trainer, state, step): the run's trainer, rebuilt from its config.yaml, and its checkpoint.
+
+  env_cls: the env class to build the trainer on (default: the run's task); a GraspEnv subclass that changes
+  what the policy's actions do probes a trained policy (benchmarks/claw_probe.py).
+
+  near_start: the env's share of episodes starting near the object, in the trainer's episodes
+  (evaluate, render); 0 (default): the paper's home starts, whatever the run trained on; None: as trained.
+  A number also turns off the held starts (env.held_start) the run may have trained with.
+
+  env_overrides: task config fields to change from the run's (e.g. {"finger_damping": 20.0}), checked
+  by the config itself; a field that changes the observation or action sizes cannot restore the run.
+  """
+  from hrl_mjx import tasks
+
+  train_cfg, env_cfg = run_configs(run_dir, checkpoint, near_start, env_overrides)
+  task_name = saved_config(run_dir)[2]
+
+  import jax
+
+  from hrl_mjx.checkpoint import Checkpointer
+
+  enable_compilation_cache()
+  trainer = _trainer(env_cls or tasks.get(task_name).make_env, env_cfg, train_cfg)
+  ckpt = Checkpointer(run_dir)
+  state, step = ckpt.restore(jax.eval_shape(trainer.init, jax.random.PRNGKey(train_cfg.seed)), which=checkpoint)
+  ckpt.close()
+  return trainer, state, step
+
+
+# --- metrics.csv ------------------------------------------------------------------------------------
+
+
+def widen_csv(path: str, fields: list[str] | None, row: dict) -> list[str]:
+  """The header for `row`: `fields` and then row's keys that it lacks, written to `path` with the rows it
+  holds (blank in the new columns). A fresh run writes its header; a run resumed by a version that logs
+  more metrics gains their columns from there on instead of dropping them."""
+  old = []
+  if fields is not None:
+    with open(path) as f:
+      old = list(csv.DictReader(f))
+  fields = (fields or []) + [k for k in row if k not in (fields or [])]
+  rewrite_csv(path, fields, old)
+  return fields
+
+
+def rewrite_csv(path: str, fields: list[str] | None, rows: list[dict]) -> None:
+  """`path` holding the header `fields` and `rows` (an empty file for no fields), replaced atomically:
+  a kill mid-write leaves the old file whole."""
+  with open(path + ".tmp", "w", newline="") as f:
+    if fields:
+      w = csv.DictWriter(f, fieldnames=fields)
+      w.writeheader()
+      w.writerows(rows)
+  os.replace(path + ".tmp", path)
