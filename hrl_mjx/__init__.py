@@ -1,6 +1,10 @@
 """hrl_mjx: hierarchical PPO for robot grasping, with the grasp scene stepped in parallel by MJX."""
 
+import contextlib
 import ctypes.util
+import importlib.abc
+import importlib.util
+import io
 import os
 import sys
 
@@ -48,3 +52,35 @@ def with_cpu_scheduler_flag(flags: str) -> str:
 
 # XLA reads XLA_FLAGS when JAX first starts a backend, after this import.
 os.environ["XLA_FLAGS"] = with_cpu_scheduler_flag(os.environ.get("XLA_FLAGS", ""))
+
+
+# MJX prints "Failed to import warp: ..." and "Failed to import mujoco_warp: ..." when it is imported where
+# NVIDIA Warp, an optional backend that hrl_mjx does not use, is missing: every run's first two lines. The
+# finder below runs that one module with those two lines dropped (anything else it prints still shows).
+WARP_NOISE = ("Failed to import warp:", "Failed to import mujoco_warp:")
+
+
+class _QuietWarp(importlib.abc.MetaPathFinder):
+  def find_spec(self, name, path=None, target=None):
+    if name != "mujoco.mjx.warp":
+      return None
+    sys.meta_path.remove(self)  # once: the real finders locate the module
+    spec = importlib.util.find_spec(name)
+    if spec is None or spec.loader is None:
+      return spec
+    run = spec.loader.exec_module
+
+    def exec_module(module):
+      out = io.StringIO()
+      try:
+        with contextlib.redirect_stdout(out):
+          run(module)
+      finally:
+        kept = [line for line in out.getvalue().splitlines(keepends=True) if not line.startswith(WARP_NOISE)]
+        sys.stdout.write("".join(kept))
+    spec.loader.exec_module = exec_module
+    return spec
+
+
+if "mujoco.mjx.warp" not in sys.modules:
+  sys.meta_path.insert(0, _QuietWarp())

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import io
 from typing import Any
 
 import jax
@@ -12,11 +11,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 from brax.envs.base import Env, State
-
-# MJX prints "Failed to import warp" / "mujoco_warp" on import where NVIDIA Warp (an optional backend
-# that hrl_mjx does not use) is missing: kept off the terminal of every run.
-with contextlib.redirect_stdout(io.StringIO()):
-  from mujoco import mjx
+from mujoco import mjx  # its "Failed to import warp" lines: see hrl_mjx/__init__.py
 
 from hrl_mjx import rewards
 from hrl_mjx.tasks.grasp import SCENE

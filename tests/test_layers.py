@@ -1,0 +1,90 @@
+"""The package's layers: imports run one way, core -> app, never back, and with no circle.
+
+The core (tasks, rewards, rollout, networks, PPO, trainer) is what a library user builds on; it must
+not pull in Hydra, run folders, checkpoints or the CLI.
+"""
+
+import ast
+import os
+import subprocess
+import sys
+
+import hrl_mjx
+
+PACKAGE = os.path.dirname(os.path.abspath(hrl_mjx.__file__))
+CORE = ("hrl_mjx", "hrl_mjx.config", "hrl_mjx.rewards", "hrl_mjx.rollout", "hrl_mjx.trainer", "hrl_mjx.distributed",
+        "hrl_mjx.skills", "hrl_mjx.agents", "hrl_mjx.agents.networks", "hrl_mjx.agents.ppo", "hrl_mjx.tasks",
+        "hrl_mjx.tasks.grasp", "hrl_mjx.tasks.grasp.config", "hrl_mjx.tasks.grasp.env", "hrl_mjx.tasks.grasp.scripted")
+APP = ("hrl_mjx.cli", "hrl_mjx.runs", "hrl_mjx.checkpoint", "hrl_mjx.train", "hrl_mjx.evaluate", "hrl_mjx.render",
+       "hrl_mjx.plots")
+
+
+def modules() -> dict[str, str]:
+  out = {}
+  for root, _, files in os.walk(PACKAGE):
+    for f in files:
+      if f.endswith(".py"):
+        rel = os.path.relpath(os.path.join(root, f), os.path.dirname(PACKAGE))[:-3].replace(os.sep, ".")
+        out[rel.removesuffix(".__init__")] = os.path.join(root, f)
+  return out
+
+
+def imports(path: str, name: str, known) -> set[str]:
+  """The hrl_mjx modules a module imports anywhere in it (functions included: a lazy import is an import)."""
+  found = set()
+  package = name if path.endswith("__init__.py") else name.rpartition(".")[0]
+  for node in ast.walk(ast.parse(open(path).read())):
+    if isinstance(node, ast.Import):
+      found |= {a.name for a in node.names}
+    elif isinstance(node, ast.ImportFrom):
+      base = node.module or ""
+      if node.level:
+        base = ".".join(package.split(".")[: len(package.split(".")) - node.level + 1] + ([base] if base else []))
+      found.add(base)
+      found |= {f"{base}.{a.name}" for a in node.names}
+  return {m for m in found if m in known and m != name}
+
+
+def graph():
+  known = modules()
+  return {name: imports(path, name, known) for name, path in known.items()}
+
+
+def test_every_module_is_placed_in_a_layer():
+  assert set(graph()) == set(CORE) | set(APP)
+
+
+def test_the_core_imports_no_app_module():
+  g = graph()
+  for name in CORE:
+    assert not g[name] & set(APP), f"{name} imports {sorted(g[name] & set(APP))}"
+
+
+def test_no_import_circle():
+  g = graph()
+  # A package importing its own submodule (hrl_mjx.tasks -> hrl_mjx.tasks.grasp) is not a circle of layers;
+  # every other edge counts.
+  state = {}
+
+  def visit(node, path):
+    state[node] = "open"
+    for nxt in sorted(g[node]):
+      if state.get(nxt) == "open":
+        cycle = path[path.index(nxt):] + [nxt]
+        if not all(b.startswith(a + ".") or a.startswith(b + ".") for a, b in zip(cycle, cycle[1:])):
+          raise AssertionError(" -> ".join(cycle))
+      elif nxt not in state:
+        visit(nxt, path + [nxt])
+    state[node] = "done"
+
+  for name in sorted(g):
+    if name not in state:
+      visit(name, [name])
+
+
+def test_importing_the_core_imports_no_hydra():
+  code = ("import sys, hrl_mjx.trainer, hrl_mjx.tasks, hrl_mjx.rollout, hrl_mjx.skills, hrl_mjx.tasks.grasp.env; "
+          "bad = sorted(m for m in sys.modules if m.split('.')[0] in ('hydra', 'omegaconf', 'tensorboardX', 'orbax')); "
+          "print(bad); sys.exit(1 if bad else 0)")
+  proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+  assert proc.returncode == 0, proc.stdout + proc.stderr[-2000:]
