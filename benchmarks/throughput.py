@@ -21,7 +21,7 @@ import jax
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(__file__))
-import brax_compat  # noqa: E402
+from hrl_mjx import brax_compat  # noqa: E402
 from common import report, timed  # noqa: E402
 from env_throughput import measure as env_measure  # noqa: E402
 

@@ -129,14 +129,20 @@ def with_task_option(overrides: list[str]) -> list[str]:
 
 
 def compose(overrides: list[str] | None = None, config_name: str = "config") -> DictConfig:
-  """The composed config for command-line style overrides (for notebooks and tests)."""
+  """The composed config for command-line style overrides (for notebooks and tests); UsageError naming the key
+  of a value its type refuses, an unknown group option or bad syntax."""
   from hydra import compose as hydra_compose
   from hydra import initialize_config_dir
 
   register_configs()
   overrides = with_task_option(list(overrides or [])) if config_name == "config" else list(overrides or [])
   with initialize_config_dir(config_dir=CONFIG_DIR, version_base=None):
-    return hydra_compose(config_name, overrides=overrides, return_hydra_config=False)
+    try:
+      return hydra_compose(config_name, overrides=overrides, return_hydra_config=False)
+    except UsageError:
+      raise
+    except Exception as e:  # Hydra's and OmegaConf's own errors
+      raise UsageError(one_line(e)) from None
 
 
 def enable_compilation_cache() -> None:

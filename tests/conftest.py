@@ -12,7 +12,7 @@ os.environ.setdefault("HRL_MJX_JAX_CACHE", os.path.expanduser("~/.cache/hrl_mjx/
 import jax  # noqa: E402
 import pytest  # noqa: E402
 
-from hrl_mjx.train import enable_compilation_cache  # noqa: E402
+from hrl_mjx.cli import enable_compilation_cache  # noqa: E402
 
 enable_compilation_cache()
 
@@ -25,7 +25,8 @@ BATCH = 8  # envs in the shared batched functions
 # tests' TINY iteration, while the second starts on test_env, which needs none of it. The files after them
 # train TINY too (throughput --quick, the notebooks, the 1-device distributed run) and find it in the
 # persistent cache. Files not named here go last, in pytest's order.
-FILE_ORDER = ["test_cli.py", "test_env.py", "test_benchmarks.py", "test_notebooks.py", "test_reliability.py",
+FILE_ORDER = ["test_cli.py", "test_env.py", "test_tasks.py", "test_reproducible.py", "test_benchmarks.py", "test_install.py",
+              "test_notebooks.py", "test_reliability.py",
               "test_distributed.py", "test_render.py", "test_rollout.py", "test_skills.py", "test_claw_probe.py"]
 
 

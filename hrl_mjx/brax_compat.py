@@ -1,8 +1,12 @@
 """Let brax 0.14.2's trainers run on jax >= 0.10.
 
-brax's ppo/sac/apg trainers call `jax.device_put_replicated`, which jax 0.10 removed. Only the
-tests and benchmarks that call brax's own trainer (our yardstick) install this; library code never
-needs it.
+brax's ppo/sac/apg trainers call `jax.device_put_replicated`, which jax 0.10 removed. To train an
+hrl_mjx task with brax's own trainer on current jax:
+
+    from hrl_mjx import brax_compat
+    brax_compat.install()  # before brax.training.agents.ppo.train.train(...)
+
+hrl_mjx's own trainer never needs it.
 """
 
 import jax
