@@ -247,7 +247,7 @@ def run_group(members: list[tuple[str, list[str]]], seeds: int, eval_episodes: i
   from hrl_mjx.checkpoint import Checkpointer
   from hrl_mjx.tasks.grasp import GraspEnv
   from hrl_mjx.evaluate import summarize, write_eval
-  from hrl_mjx.skills import load_skill
+  from hrl_mjx.runs import frozen_worker, load_skill
   from hrl_mjx.train import build_configs, compose, enable_compilation_cache
   from hrl_mjx.trainer import make_trainer
   from tqdm.auto import tqdm
@@ -264,7 +264,8 @@ def run_group(members: list[tuple[str, list[str]]], seeds: int, eval_episodes: i
       sys.exit(f"error: cells {names[0]} and {name} cannot train as one program: they differ in {key} "
                f"(allowed to differ: {', '.join(BIAS_KEYS)})")
   train_cfg, env_cfg = builds[0]
-  trainer = make_trainer(GraspEnv(env_cfg), train_cfg)
+  worker = frozen_worker(train_cfg)  # a Klimek cell's skills (the first seed's: its structure), else None
+  trainer = make_trainer(GraspEnv(env_cfg), train_cfg, worker=worker)
   ids = range(first_seed, first_seed + seeds)
   # One seed at a time: a vmapped init runs batched QRs (the orthogonal initialiser) whose LAPACK kernels,
   # on a 2-core CPU, each waited on XLA's thread pool for chunks only the other could run, and hung (gdb).
@@ -295,7 +296,7 @@ def run_group(members: list[tuple[str, list[str]]], seeds: int, eval_episodes: i
   bar.close()
   # Every cell is evaluated from the paper's home starts, also the gripper skill trained near the object.
   home = trainer if env_cfg.near_start == env_cfg.held_start == 0 else make_trainer(
-      GraspEnv(dataclasses.replace(env_cfg, near_start=0.0, held_start=0.0)), train_cfg)
+      GraspEnv(dataclasses.replace(env_cfg, near_start=0.0, held_start=0.0)), train_cfg, worker=worker)
   evaluate = jax.jit(jax.vmap(lambda s, k: home.evaluate(s, k, eval_episodes)[0]))
   eval_keys = jax.numpy.stack([jax.random.fold_in(jax.random.PRNGKey(12345), s) for _ in members for s in ids])  # by seed alone
   wb = jax.device_get(evaluate(states, eval_keys))

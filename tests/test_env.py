@@ -42,7 +42,8 @@ def test_shapes_and_finite(env, rollout):
   for state in (rollout[0], rollout[-1]):
     assert state.obs.shape == (BATCH, env.observation_size)
     assert state.reward.shape == state.done.shape == (BATCH,)
-    assert tuple(state.info["subtask_rewards"]) == env.subtask_names == ("reacher", "gripper")  # by name
+    assert env.subtask_names == ("reacher", "gripper")  # the order alpha weighs them in (jit sorts a dict's keys)
+    assert sorted(state.info["subtask_rewards"]) == sorted(env.subtask_names)  # by name
     assert all(r.shape == (BATCH,) for r in state.info["subtask_rewards"].values())
     for leaf in jax.tree.leaves((state.obs, state.reward, state.metrics, state.info["subtask_rewards"])):
       assert np.all(np.isfinite(leaf))
