@@ -153,7 +153,7 @@ def run(cfg: DictConfig | dict, run_dir: str | None = None, progress: bool = Tru
     if progress and primary and log["start"] < total:
       platform = jax.devices()[0].platform
       print(f"compiling the training iteration (a first compile takes about {FIRST_COMPILE.get(platform, 'minutes')}; "
-            "later runs of the same shapes load it from the compilation cache) ...", file=sys.stderr, flush=True)
+            "later runs of the same shapes load it from the compilation cache) ...", flush=True)
     log["t0"] = time.perf_counter()
     return state
 
@@ -177,8 +177,6 @@ def run(cfg: DictConfig | dict, run_dir: str | None = None, progress: bool = Tru
       log["compile_s"] = time.perf_counter() - log["t0"]
       bar = tqdm(total=total * per_iter, initial=(it - 1) * per_iter, unit="step", unit_scale=True,
                  disable=not (progress and primary), dynamic_ncols=True, desc=f"{train_cfg.mode} tau={train_cfg.tau}")
-      if progress and primary:
-        bar.write(f"compiled and ran the first iteration in {log['compile_s']:.1f} s")
     stopping = distributed.any_process(stop.signum)  # a signal to any process stops them all
     if it % train_cfg.checkpoint_every == 0 or it == total or stopping:
       differ = distributed.replicas_differ(state)  # None for one process

@@ -151,7 +151,7 @@ def test_nan_physics_ends_episode_only(env, batch_reset, batch_step):
   nxt = batch_step(state, action)
   assert np.asarray(nxt.done).tolist() == [1.0] + [0.0] * (BATCH - 1)
   assert float(nxt.metrics["physics_nan"][0]) == 1.0 and float(nxt.metrics["physics_nan"][1:].sum()) == 0.0
-  for leaf in (nxt.obs, nxt.reward, nxt.info["subtask_rewards"], nxt.pipeline_state.qpos):
+  for leaf in (nxt.obs, nxt.reward, *nxt.info["subtask_rewards"].values(), nxt.pipeline_state.qpos):
     assert np.all(np.isfinite(leaf))
   np.testing.assert_allclose(nxt.pipeline_state.qpos[0], state.pipeline_state.qpos[0])
 

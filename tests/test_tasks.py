@@ -86,7 +86,7 @@ def test_a_user_task_trains_from_the_cli_with_the_numbers_of_the_api(point_run, 
                          f"run_dir={run_dir}"], cwd=EXAMPLES, capture_output=True, text=True, timeout=600)
   assert proc.returncode == 0, proc.stderr[-3000:]
   assert "Failed to import warp" not in proc.stdout + proc.stderr
-  assert "compiling the training iteration" in proc.stderr and f"tensorboard --logdir {run_dir}" in proc.stdout
+  assert "compiling the training iteration" in proc.stdout and f"tensorboard --logdir {run_dir}" in proc.stdout
   csv_rows = read_csv(run_dir / "metrics.csv")
   for key in ("episode_return", "worker_policy_loss", "manager_value_loss", "subtask_reach"):
     np.testing.assert_allclose([float(r[key]) for r in csv_rows], [r[key] for r in rows], rtol=1e-6, err_msg=key)
