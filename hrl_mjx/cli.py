@@ -114,7 +114,7 @@ def register_configs() -> None:
 def with_task_option(overrides: list[str]) -> list[str]:
   """The overrides with env=<the task's option> added where task=NAME is given and env= is not: the task's
   config becomes the env group's default. Imports and registers a pkg.module:Attr task (UsageError if it
-  cannot)."""
+  cannot); register_configs() then hands its config to Hydra."""
   task = next((o.split("=", 1)[1] for o in overrides if o.startswith("task=")), None)
   if task is None:
     return list(overrides)
@@ -122,7 +122,6 @@ def with_task_option(overrides: list[str]) -> list[str]:
     tasks.get(task)
   except tasks.TaskError as e:
     raise UsageError(str(e)) from None
-  register_configs()
   if any(o.split("=", 1)[0] == "env" for o in overrides):
     return list(overrides)
   return list(overrides) + [f"env={env_option(task)}"]
@@ -134,8 +133,8 @@ def compose(overrides: list[str] | None = None, config_name: str = "config") -> 
   from hydra import compose as hydra_compose
   from hydra import initialize_config_dir
 
-  register_configs()
   overrides = with_task_option(list(overrides or [])) if config_name == "config" else list(overrides or [])
+  register_configs()
   with initialize_config_dir(config_dir=CONFIG_DIR, version_base=None):
     try:
       return hydra_compose(config_name, overrides=overrides, return_hydra_config=False)
@@ -175,11 +174,9 @@ def task_config(task_name: str, values: dict) -> Any:
   a key or value its config refuses."""
   try:
     task = tasks.get(task_name)
-    default = task.default_config
-    if default is None:
-      return tasks.config_with(task, None, **values)
-    kinds = {f.name: f.default for f in dataclasses.fields(default)}
-    values = {k: tuple(v) if isinstance(kinds.get(k), tuple) and isinstance(v, list) else v for k, v in values.items()}
+    if task.default_config is not None:  # YAML gives lists where the dataclass holds tuples
+      kinds = {f.name: f.default for f in dataclasses.fields(task.default_config)}
+      values = {k: tuple(v) if isinstance(kinds.get(k), tuple) and isinstance(v, list) else v for k, v in values.items()}
     return tasks.config_with(task, None, **values)
   except tasks.TaskError as e:
     raise UsageError(str(e)) from None

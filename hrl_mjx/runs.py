@@ -110,8 +110,13 @@ def run_configs(run_dir: str, checkpoint: str = "latest", near_start: float | No
 
   Nothing is compiled or loaded, so a caller can check every run before the first one is played.
   """
+  return _run_configs(run_dir, checkpoint, near_start, env_overrides)[:2]
+
+
+def _run_configs(run_dir, checkpoint, near_start, env_overrides):
+  """run_configs and the run's task name."""
   check_run(run_dir, checkpoint)
-  train_cfg, env_cfg, _ = saved_config(run_dir)
+  train_cfg, env_cfg, task_name = saved_config(run_dir)
   if near_start is not None and hasattr(env_cfg, "near_start"):  # a grasp-like task's start states
     if not is_number(near_start) or not 0.0 <= near_start <= 1.0:
       raise UsageError(f"near_start={near_start!r} is invalid: must be in [0, 1] or null (as in training)")
@@ -121,7 +126,7 @@ def run_configs(run_dir: str, checkpoint: str = "latest", near_start: float | No
       env_cfg = dataclasses.replace(env_cfg, **env_overrides)
     except (TypeError, ValueError) as e:
       raise UsageError(f"env: {e}") from None
-  return train_cfg, env_cfg
+  return train_cfg, env_cfg, task_name
 
 
 @functools.lru_cache(maxsize=8)
@@ -158,8 +163,7 @@ def load_run(run_dir: str, checkpoint: str = "latest", near_start: float | None 
   """
   from hrl_mjx import tasks
 
-  train_cfg, env_cfg = run_configs(run_dir, checkpoint, near_start, env_overrides)
-  task_name = saved_config(run_dir)[2]
+  train_cfg, env_cfg, task_name = _run_configs(run_dir, checkpoint, near_start, env_overrides)
 
   import jax
 

@@ -124,7 +124,6 @@ def run(cfg: DictConfig | dict, run_dir: str | None = None, progress: bool = Tru
   stop = _StopOnSignal()
   log = {"fields": None, "episodes": 0.0, "saved_at": None, "last_ret": math.nan, "last_alpha": math.nan,
          "compile_s": None, "start": 0, "t0": 0.0}
-  rows: list[dict] = []
 
   def start(state):
     """The run folder, and the checkpoint of a resume, before the first iteration."""
@@ -297,4 +296,5 @@ def prevalidate(argv: list[str]) -> None:
 if __name__ == "__main__":
   prevalidate(sys.argv[1:])
   sys.argv[1:] = with_task_option(sys.argv[1:])  # task=NAME picks the env group's option of that task
+  register_configs()  # a pkg.module:Attr task was imported just now
   main()

@@ -67,8 +67,8 @@ def test_experiment_presets_override_the_defaults(option):
 
 
 def test_every_registered_task_is_an_env_option():
-  for name in tasks.names():
-    assert build_configs(compose([f"task={name}"]))[1] == tasks.get(name).default_config
+  for name in tasks.names():  # tau=1 divides any task's episode length (other tests may register tasks)
+    assert build_configs(compose([f"task={name}", "tau=1"]))[1] == tasks.get(name).default_config
 
 
 @pytest.mark.parametrize("word,value", [("yes", True), ("on", True), ("true", True), ("no", False), ("off", False)])
