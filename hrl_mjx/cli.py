@@ -29,7 +29,8 @@ TRAIN_KEYS = ("tau", "envs", "total_steps", "seed", "mode", "alpha_bias", "bias_
               "manager_reward", "manager_action", "reacher_run", "gripper_run", "worker_sees_alpha", "flat_reward",
               "flat_alpha", "flat_alpha_schedule", "log_every", "checkpoint_every")
 ALGO_KEYS = tuple(f.name for f in dataclasses.fields(TrainConfig) if f.name not in TRAIN_KEYS + ("episode_length",))
-RUN_KEYS = ("task", "run_dir", "resume", "overwrite")
+RUN_KEYS = ("task", "run_dir", "resume", "overwrite", "logger", "wandb_project")
+LOGGERS = ("tensorboard", "wandb")
 LAUNCH_KEYS = ("devices", "distributed")  # where to train; resume takes them from the current command
 GROUPS = ("env", "algo", "experiment")
 
@@ -68,6 +69,10 @@ class RunKeys:
   run_dir: str = "runs/${now:%Y-%m-%d_%H-%M-%S}"  # where config, metrics, TensorBoard events and checkpoints go
   resume: Optional[str] = None  # a run folder to continue from its latest checkpoint (its config is reused)
   overwrite: bool = False  # allow training into a run_dir that already holds a run
+  # tensorboard: metrics.csv and TensorBoard events | wandb: Weights & Biases too (pip install "hrl_mjx[wandb]";
+  # WANDB_MODE=offline keeps it in RUN_DIR/wandb/, `wandb sync` uploads it later)
+  logger: str = "tensorboard"
+  wandb_project: str = "hrl_mjx"  # the W&B project of logger=wandb
   devices: Optional[int] = None  # data parallelism: null all local devices, N the first N; envs and minibatches must split evenly
   distributed: DistributedKeys = dataclasses.field(default_factory=DistributedKeys)
 
@@ -214,6 +219,19 @@ def build_configs(cfg: DictConfig):
     raise UsageError(str(e)) from None
   build_launch(cfg)
   return train_cfg, env_cfg
+
+
+def check_logger(cfg: DictConfig) -> str:
+  """The run's logger (older run folders have none: tensorboard); UsageError for another value, or for
+  logger=wandb where the wandb package is missing."""
+  import importlib.util
+
+  logger = cfg.get("logger") or "tensorboard"
+  if logger not in LOGGERS:
+    raise UsageError(f"logger={logger!r} is invalid: must be one of {', '.join(LOGGERS)}")
+  if logger == "wandb" and importlib.util.find_spec("wandb") is None:
+    raise UsageError("logger=wandb needs the wandb package: pip install \"hrl_mjx[wandb]\"")
+  return logger
 
 
 def build_launch(cfg: DictConfig) -> LaunchConfig:

@@ -19,8 +19,8 @@ import hydra
 from omegaconf import DictConfig, OmegaConf
 
 from hrl_mjx.cli import (CONFIG_DIR, LAUNCH_KEYS, TRAIN_KEYS, UsageError, build_configs, build_launch,  # noqa: F401
-                         compose, enable_compilation_cache, fail, one_line, register_configs, unknown_override,
-                         with_task_option)
+                         check_logger, compose, enable_compilation_cache, fail, one_line, register_configs,
+                         unknown_override, with_task_option)
 from hrl_mjx.runs import check_run_dir, check_skills, holds_run, rewrite_csv, widen_csv  # noqa: F401
 
 # About how long the first compile of a training iteration takes (the persistent compilation cache makes a
@@ -75,7 +75,7 @@ def resolve_resume(cfg: DictConfig, overrides: list[str]) -> DictConfig:
   saved = OmegaConf.load(os.path.join(folder, "config.yaml"))
   changed = {o.split("=", 1)[0].lstrip("+") for o in overrides} - {"resume"}
   changed = {k for k in changed if k.split(".", 1)[0] not in LAUNCH_KEYS}
-  allowed = {"total_steps", "log_every", "checkpoint_every"}
+  allowed = {"total_steps", "log_every", "checkpoint_every", "logger", "wandb_project"}  # none changes what is computed
   if changed - allowed:
     raise UsageError(f"{sorted(changed - allowed)[0]} cannot change on resume: allowed are "
                      f"{', '.join(sorted(allowed | set(LAUNCH_KEYS)))}")
@@ -96,6 +96,7 @@ def run(cfg: DictConfig | dict, run_dir: str | None = None, progress: bool = Tru
   cfg = cfg if isinstance(cfg, DictConfig) else OmegaConf.create(cfg)
   train_cfg, env_cfg = build_configs(cfg)
   check_skills(train_cfg, env_cfg)
+  logger = check_logger(cfg)
   launch = build_launch(cfg)
   run_dir = run_dir or cfg.run_dir
   resuming = bool(cfg.get("resume"))
@@ -120,14 +121,14 @@ def run(cfg: DictConfig | dict, run_dir: str | None = None, progress: bool = Tru
     env = tasks.get(cfg.get("task") or "grasp").make_env(env_cfg)
   total, per_iter = train_cfg.num_iterations, train_cfg.steps_per_iter
   csv_path = os.path.join(run_dir, "metrics.csv")
-  ckpt = writer = bar = None
+  ckpt = writer = bar = wandb_run = None
   stop = _StopOnSignal()
   log = {"fields": None, "episodes": 0.0, "saved_at": None, "last_ret": math.nan, "last_alpha": math.nan,
          "compile_s": None, "start": 0, "t0": 0.0}
 
   def start(state):
     """The run folder, and the checkpoint of a resume, before the first iteration."""
-    nonlocal ckpt, writer
+    nonlocal ckpt, writer, wandb_run
     if primary:
       os.makedirs(run_dir, exist_ok=True)
     ckpt = Checkpointer(run_dir)
@@ -141,6 +142,12 @@ def run(cfg: DictConfig | dict, run_dir: str | None = None, progress: bool = Tru
           cfg[key] = os.path.abspath(cfg[key])
       OmegaConf.save(cfg, os.path.join(run_dir, "config.yaml"), resolve=True)
       writer = SummaryWriter(os.path.join(run_dir, "tb"))
+      if logger == "wandb":
+        import wandb
+
+        wandb_run = wandb.init(project=cfg.get("wandb_project") or "hrl_mjx", dir=run_dir,
+                               name=os.path.basename(os.path.abspath(run_dir)),
+                               config=OmegaConf.to_container(cfg, resolve=True))
     if primary and resuming and os.path.exists(csv_path):
       with open(csv_path) as f:
         kept = [r for r in csv.DictReader(f) if int(r["iteration"]) <= log["start"]]
@@ -167,6 +174,8 @@ def run(cfg: DictConfig | dict, run_dir: str | None = None, progress: bool = Tru
     for k, v in row.items():
       if k != "iteration" and np.isfinite(v):
         writer.add_scalar(k, v, step)
+    if wandb_run is not None:
+      wandb_run.log({k: v for k, v in row.items() if k != "env_steps"}, step=step)
 
   def after_iteration(state, row):
     """Checkpoints, the progress bar and signals; True stops training."""
@@ -211,6 +220,8 @@ def run(cfg: DictConfig | dict, run_dir: str | None = None, progress: bool = Tru
       bar.close()
     if writer is not None:
       writer.close()
+    if wandb_run is not None:
+      wandb_run.finish()
     if ckpt is not None:
       ckpt.close()
   if log["compile_s"] is not None and progress and primary:
@@ -283,6 +294,7 @@ def prevalidate(argv: list[str]) -> None:
       cfg = resolve_resume(cfg, overrides)
     train_cfg, env_cfg = build_configs(cfg)
     check_skills(train_cfg, env_cfg)
+    check_logger(cfg)
     launch = build_launch(cfg)
     if launch.process_id == 0:  # the other processes leave the run folder to process 0
       check_run_dir(cfg.run_dir, bool(cfg.resume), cfg.overwrite)

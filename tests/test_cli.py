@@ -121,7 +121,7 @@ def test_bad_values_name_the_key(arg, key):
 
 
 @pytest.mark.parametrize("arg, key", [("tau=0", "tau"), ("resume=/nonexistent/run", "resume"),
-                                      ("experiment=nope", "experiment/nope"), ("tua=5", "tua")])
+                                      ("experiment=nope", "experiment/nope"), ("tua=5", "tua"), ("logger=mlflow", "logger")])
 def test_bad_input_one_line_exit_2_nothing_written(tmp_path, arg, key):
   proc = cli("hrl_mjx.train", arg, f"run_dir={tmp_path / 'r'}", check=False)
   assert proc.returncode == 2
@@ -161,3 +161,22 @@ def test_enclosed_counts_only_a_grasp_with_the_box_between_the_pads():
   s = summarize(SimpleNamespace(alpha=np.full((T, 2), 0.5), info=info), enclosed_width=0.025)
   assert s["grasped_rate"] == 1.0 and s["enclosed_rate"] == 0.5
   assert s["final_finger_dist"] == pytest.approx(0.05)
+
+
+def test_wandb_logger_writes_the_rows_offline(tmp_path, monkeypatch):
+  """logger=wandb (offline: no account, no network) logs every metrics row beside metrics.csv and TensorBoard."""
+  import glob
+
+  monkeypatch.setenv("WANDB_MODE", "offline")
+  monkeypatch.setenv("WANDB_SILENT", "true")
+  run_dir = tmp_path / "run"
+  train(run_dir, 2, "logger=wandb", "wandb_project=hrl_mjx_test")
+  rows = read_csv(run_dir / "metrics.csv")
+  files = glob.glob(str(run_dir / "wandb" / "offline-run-*" / "run-*.wandb"))
+  assert len(rows) == 2 and len(files) == 1, files
+  data = open(files[0], "rb").read()
+  for key in ("episode_return", "worker_policy_loss", "subtask_reacher", "hrl_mjx_test"):
+    assert key.encode() in data, key
+  for row in rows:  # the values themselves, as W&B writes them (JSON)
+    assert json.dumps(float(row["worker_policy_loss"])).encode() in data
+  assert any(f.startswith("events.out.tfevents") for f in os.listdir(run_dir / "tb"))
