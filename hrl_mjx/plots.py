@@ -20,8 +20,17 @@ import sys
 from typing import Union
 
 import numpy as np
-from matplotlib import colormaps
-from matplotlib.figure import Figure
+
+from hrl_mjx.runs import pays_alpha  # noqa: F401 (re-exported: the benchmarks read it here)
+
+try:
+  from matplotlib import colormaps
+  from matplotlib.figure import Figure
+except ImportError as e:  # matplotlib comes with the plots extra
+  MISSING = 'hrl_mjx.plots needs matplotlib: pip install "hrl_mjx[plots]"'
+  if __name__ == "__main__":
+    sys.exit(f"error: {MISSING}")
+  raise ImportError(MISSING) from e
 
 # 20 distinct colours: tab20's ten dark shades first (close to matplotlib's default ten), then its light ones,
 # so a figure of many cells and seeds does not reuse a colour after ten lines.
@@ -85,16 +94,6 @@ def read_alpha_mean(run_dir) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
   episodes = len(np.unique(a[:, 0]))  # every episode has the same steps: sort by (episode, t), one row each
   alpha = a[np.lexsort((a[:, 1], a[:, 0])), 2].reshape(episodes, -1)
   return np.arange(alpha.shape[1]), alpha.mean(0), alpha.std(0)
-
-
-def pays_alpha(run_dir) -> bool:
-  """Whether the run in `run_dir` is paid with a blend of the sub-task rewards, so that its alpha means
-  something: every run but flat PPO on the task reward, which logs (and evaluates with) a stand-in 0.5."""
-  from omegaconf import OmegaConf
-
-  path = os.path.join(run_dir, "config.yaml")
-  cfg = OmegaConf.load(path) if os.path.isfile(path) else {}
-  return not (cfg.get("mode") == "flat" and cfg.get("flat_reward") == "task")
 
 
 def expand_runs(paths) -> list[str]:

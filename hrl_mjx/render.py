@@ -185,7 +185,7 @@ def render(run_dir: str, episodes: int = 2, seed: int = 12345, checkpoint: str =
   """Render `episodes` deterministic episodes; returns {"filmstrip", "video", "frames", "episode_length", "step"}.
 
   Frame t shows the state after step t (as in eval/alpha_trace.csv) and the alpha that step used, unless alpha
-  pays nothing in the run (flat PPO on the task reward evaluates with a stand-in 0.5: plots.pays_alpha).
+  pays nothing in the run (flat PPO on the task reward evaluates with a stand-in 0.5: runs.pays_alpha).
   """
   out = out if out is not None else os.path.join(run_dir, "render")
   check_args(run_dir, episodes, seed, checkpoint, fps, width, height, camera, strip_frames, out)
@@ -195,7 +195,7 @@ def render(run_dir: str, episodes: int = 2, seed: int = 12345, checkpoint: str =
 
   # An OpenGL failure shows now, before minutes of compiling.
   _renderer(mujoco.MjModel.from_xml_path(SCENE), width, height)[1].close()
-  from hrl_mjx.plots import pays_alpha
+  from hrl_mjx.runs import pays_alpha
 
   env, qpos, qvel, alpha, step = trajectory(run_dir, episodes, seed, checkpoint)
   alpha = alpha if pays_alpha(run_dir) else None

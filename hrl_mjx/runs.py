@@ -41,6 +41,14 @@ def saved_config(run_dir: str):
   return train_cfg, env_cfg, cfg.get("task") or "grasp"
 
 
+def pays_alpha(run_dir) -> bool:
+  """Whether the run in `run_dir` is paid with a blend of the sub-task rewards, so that its alpha means
+  something: every run but flat PPO on the task reward, which logs (and evaluates with) a stand-in 0.5."""
+  path = os.path.join(run_dir, "config.yaml")
+  cfg = OmegaConf.load(path) if os.path.isfile(path) else {}
+  return not (cfg.get("mode") == "flat" and cfg.get("flat_reward") == "task")
+
+
 def check_run_dir(run_dir: str, resuming: bool, overwrite: bool) -> None:
   if resuming:
     latest = os.path.join(run_dir, "checkpoints", "latest")

@@ -88,3 +88,20 @@ def test_importing_the_core_imports_no_hydra():
           "print(bad); sys.exit(1 if bad else 0)")
   proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
   assert proc.returncode == 0, proc.stdout + proc.stderr[-2000:]
+
+
+def test_training_and_evaluation_need_no_plotting_or_video_extra():
+  """matplotlib (the plots extra) and imageio (the render extra's MP4) stay out of train, evaluate and render."""
+  code = ("import sys, hrl_mjx.train, hrl_mjx.evaluate, hrl_mjx.render, hrl_mjx.runs; "
+          "bad = sorted({m.split('.')[0] for m in sys.modules} & {'matplotlib', 'imageio', 'imageio_ffmpeg'}); "
+          "print(bad); sys.exit(1 if bad else 0)")
+  proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+  assert proc.returncode == 0, proc.stdout + proc.stderr[-2000:]
+
+
+def test_plots_without_matplotlib_is_one_line_naming_the_extra(tmp_path):
+  code = ("import runpy, sys; sys.modules['matplotlib'] = None; sys.argv = ['plots', sys.argv[1]]; "
+          "runpy.run_module('hrl_mjx.plots', run_name='__main__')")
+  proc = subprocess.run([sys.executable, "-c", code, str(tmp_path)], capture_output=True, text=True, timeout=300)
+  lines = [line for line in proc.stderr.splitlines() if line.strip()]
+  assert proc.returncode == 1 and lines == ['error: hrl_mjx.plots needs matplotlib: pip install "hrl_mjx[plots]"'], proc.stderr
