@@ -5,6 +5,7 @@ not pull in Hydra, run folders, checkpoints or the CLI.
 """
 
 import ast
+import json
 import os
 import subprocess
 import sys
@@ -82,21 +83,24 @@ def test_no_import_circle():
       visit(name, [name])
 
 
-def test_importing_the_core_imports_no_hydra():
-  code = ("import sys, hrl_mjx.trainer, hrl_mjx.tasks, hrl_mjx.rollout, hrl_mjx.skills, hrl_mjx.tasks.grasp.env; "
-          "bad = sorted(m for m in sys.modules if m.split('.')[0] in ('hydra', 'omegaconf', 'tensorboardX', 'orbax')); "
-          "print(bad); sys.exit(1 if bad else 0)")
+def loaded_by(modules: str, packages: set[str]) -> list[str]:
+  """Which of `packages` a fresh interpreter has loaded once it has imported `modules` (comma-separated)."""
+  code = (f"import json, sys, {modules}; "
+          f"print(json.dumps(sorted({{m.split('.')[0] for m in sys.modules}} & set({sorted(packages)!r}))))")
   proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
-  assert proc.returncode == 0, proc.stdout + proc.stderr[-2000:]
+  assert proc.returncode == 0, proc.stderr[-2000:]
+  return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def test_importing_the_core_imports_no_hydra():
+  core = "hrl_mjx.trainer, hrl_mjx.tasks, hrl_mjx.rollout, hrl_mjx.skills, hrl_mjx.tasks.grasp.env"
+  assert loaded_by(core, {"hydra", "omegaconf", "tensorboardX", "orbax"}) == []
 
 
 def test_training_and_evaluation_need_no_plotting_or_video_extra():
   """matplotlib (the plots extra) and imageio (the render extra's MP4) stay out of train, evaluate and render."""
-  code = ("import sys, hrl_mjx.train, hrl_mjx.evaluate, hrl_mjx.render, hrl_mjx.runs; "
-          "bad = sorted({m.split('.')[0] for m in sys.modules} & {'matplotlib', 'imageio', 'imageio_ffmpeg'}); "
-          "print(bad); sys.exit(1 if bad else 0)")
-  proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
-  assert proc.returncode == 0, proc.stdout + proc.stderr[-2000:]
+  app = "hrl_mjx.train, hrl_mjx.evaluate, hrl_mjx.render, hrl_mjx.runs"
+  assert loaded_by(app, {"matplotlib", "imageio", "imageio_ffmpeg"}) == []
 
 
 def test_plots_without_matplotlib_is_one_line_naming_the_extra(tmp_path):
