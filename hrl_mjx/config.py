@@ -1,12 +1,13 @@
 """TrainConfig: the frozen, validated settings of one training run, and its derived batch sizes.
 
-Hydra's yaml (configs/) is the user-facing form; `TrainConfig.from_dict` turns it into this object
-and checks every value once, before anything is compiled.
+The CLI's keys are its fields (hrl_mjx.cli builds Hydra's schema from them); `TrainConfig.from_dict` turns
+a dict into this object and checks every value once, before anything is compiled.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Any, Mapping
 
 MODES = ("hierarchical", "flat")
@@ -106,6 +107,12 @@ class TrainConfig:
     for key in ("tau", "envs", "seed", "total_steps", "windows_per_iter", "epochs", "num_minibatches",
                 "episode_length", "bias_after", "log_every", "checkpoint_every"):
       need(key, is_int(getattr(self, key)), "an integer")
+    for f in dataclasses.fields(self):  # inf and nan pass every range check below; the optimiser would not
+      value = getattr(self, f.name)
+      need(f.name, not is_number(value) or math.isfinite(value), "a finite number")
+    need("seed", 0 <= self.seed < 2**63, "an integer in [0, 2**63 - 1] (what jax.random.PRNGKey takes)")
+    need("log_every", self.log_every > 0, "an integer > 0")
+    need("checkpoint_every", self.checkpoint_every > 0, "an integer > 0")
     need("tau", self.tau > 0, "an integer > 0")
     need("envs", self.envs > 0, "an integer > 0")
     need("total_steps", self.total_steps >= 0, "an integer >= 0")

@@ -9,8 +9,11 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import fcntl
 import functools
 import os
+import socket
+import sys
 
 from omegaconf import OmegaConf
 
@@ -18,6 +21,7 @@ from hrl_mjx.cli import UsageError, build_configs, enable_compilation_cache
 from hrl_mjx.config import is_number
 
 RUN_MARKERS = ("metrics.csv", "checkpoints", "config.yaml")  # a folder holding any of these holds a run
+LOCK = ".lock"  # RunLock's file in a run folder
 SAME_ENV = ("action_mode", "episode_length", "ctrl_dt", "sim_dt", "hand_step")  # what skills observe and do
 
 
@@ -57,6 +61,49 @@ def check_run_dir(run_dir: str, resuming: bool, overwrite: bool) -> None:
   elif holds_run(run_dir) and not overwrite:
     raise UsageError(f"run_dir={run_dir!r} already holds a run: pass resume={run_dir} to continue it, "
                      "overwrite=true to train into it anyway, or another run_dir")
+
+
+class RunLock:
+  """A training's exclusive hold on its run folder: fcntl.flock on RUN_DIR/.lock, as git's index.lock keeps a
+  second writer out. The kernel drops the lock when the holder ends, however it ends (kill -9 included); the
+  file names the holder (pid and host), so that a second training, resume or overwrite into the folder is
+  refused with who holds it, and a lock whose holder is gone is taken over with a one-line note."""
+
+  def __init__(self, run_dir: str):
+    self.path = os.path.join(run_dir, LOCK)
+    self._fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+      fcntl.flock(self._fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+      holder = os.read(self._fd, 200).decode(errors="replace").strip() or "another process"
+      os.close(self._fd)
+      raise UsageError(f"run_dir={run_dir!r} is in use by {holder}: wait until it ends, or pass another run_dir") from None
+    left = os.read(self._fd, 200).decode(errors="replace").strip()
+    if left:  # a holder that ended without releasing: killed, or its host went down
+      print(f"note: took over the lock of {run_dir} from {left}, which is no longer running", file=sys.stderr)
+    os.ftruncate(self._fd, 0)
+    os.pwrite(self._fd, f"pid {os.getpid()} on {socket.gethostname()}".encode(), 0)
+
+  def release(self) -> None:
+    if self._fd is not None:
+      os.unlink(self.path)  # under the lock: a clean end leaves no file behind
+      os.close(self._fd)
+      self._fd = None
+
+
+def check_unlocked(run_dir: str) -> None:
+  """UsageError if a live training holds `run_dir` (nothing is written: the lock is only probed)."""
+  path = os.path.join(run_dir, LOCK)
+  if not os.path.isfile(path):
+    return
+  fd = os.open(path, os.O_RDONLY)
+  try:
+    fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+  except BlockingIOError:
+    holder = os.read(fd, 200).decode(errors="replace").strip() or "another process"
+    raise UsageError(f"run_dir={run_dir!r} is in use by {holder}: wait until it ends, or pass another run_dir") from None
+  finally:
+    os.close(fd)
 
 
 # --- Klimek et al.'s frozen skills ------------------------------------------------------------------

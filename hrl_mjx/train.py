@@ -21,7 +21,8 @@ from omegaconf import DictConfig, OmegaConf
 from hrl_mjx.cli import (CONFIG_DIR, LAUNCH_KEYS, TRAIN_KEYS, UsageError, build_configs, build_launch,  # noqa: F401
                          check_logger, compose, enable_compilation_cache, fail, one_line, register_configs,
                          unknown_override, with_task_option)
-from hrl_mjx.runs import check_run_dir, check_skills, holds_run, rewrite_csv, widen_csv  # noqa: F401
+from hrl_mjx.runs import (RunLock, check_run_dir, check_skills, check_unlocked, holds_run,  # noqa: F401
+                          rewrite_csv, widen_csv)
 
 # About how long the first compile of a training iteration takes (the persistent compilation cache makes a
 # later run of the same shapes start in seconds).
@@ -103,12 +104,30 @@ def run(cfg: DictConfig | dict, run_dir: str | None = None, progress: bool = Tru
   primary = launch.process_id == 0  # only process 0 reads and writes the run folder
   if primary:
     check_run_dir(run_dir, resuming, cfg.get("overwrite", False))
+    check_unlocked(run_dir)
 
-  # Heavy imports only after the input is known to be good.
-  import jax
-
+  # Heavy imports (jax, in join_devices) only after the input is known to be good.
   enable_compilation_cache()
   devices = join_devices(launch, train_cfg)
+  lock, fresh = None, False
+  if primary:  # held from here to the end: a second training into the folder is refused
+    fresh = not os.path.isdir(run_dir) or not os.listdir(run_dir)
+    os.makedirs(run_dir, exist_ok=True)
+    lock = RunLock(run_dir)
+  try:
+    if primary:
+      check_run_dir(run_dir, resuming, cfg.get("overwrite", False))  # again: a training may have ended in it meanwhile
+    return _train(cfg, train_cfg, env_cfg, logger, run_dir, resuming, primary, devices, progress)
+  finally:
+    if lock is not None:
+      lock.release()
+    if fresh and os.path.isdir(run_dir) and not os.listdir(run_dir):
+      os.rmdir(run_dir)  # nothing was written (bad input found late, a failed compile): no half-made folder
+
+
+def _train(cfg, train_cfg, env_cfg, logger, run_dir, resuming, primary, devices, progress):
+  """run()'s training, its run folder locked."""
+  import jax
   import numpy as np
   from tensorboardX import SummaryWriter
   from tqdm.auto import tqdm
@@ -298,6 +317,7 @@ def prevalidate(argv: list[str]) -> None:
     launch = build_launch(cfg)
     if launch.process_id == 0:  # the other processes leave the run folder to process 0
       check_run_dir(cfg.run_dir, bool(cfg.resume), cfg.overwrite)
+      check_unlocked(cfg.run_dir)
     join_devices(launch, train_cfg)  # the device count is known only now; nothing is compiled yet
   except UsageError as e:
     fail(e, 2)

@@ -114,7 +114,11 @@ def test_multirun_one_folder_per_job_and_seeds_differ(trained, tmp_path):
                                       ("algo.obs_std_min=-1", "obs_std_min"), ("algo.obs_std_min=null", "obs_std_min"),
                                       ("algo.worker_mean=sigmoid", "worker_mean"), ("algo.lr_schedule=cosine", "lr_schedule"),
                                       ("algo.log_std_min=0", "log_std_min"), ("algo.log_std_min=low", "log_std_min"),
-                                      ("env.solver=pgs", "env.solver"), ("env.solver_iterations=0", "env.solver_iterations")])
+                                      ("env.solver=pgs", "env.solver"), ("env.solver_iterations=0", "env.solver_iterations"),
+                                      ("lr=inf", "lr"), ("algo.gamma=nan", "gamma"), ("env.c1=-inf", "env.c1"),
+                                      ("env.object_x=[0.2,inf]", "env.object_x"), ("log_every=0", "log_every"),
+                                      ("checkpoint_every=0", "checkpoint_every"), ("seed=-1", "seed"),
+                                      (f"seed={2**63}", "seed")])
 def test_bad_values_name_the_key(arg, key):
   with pytest.raises(UsageError, match=key):
     build_configs(compose([arg]))

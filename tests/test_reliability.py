@@ -230,3 +230,42 @@ def test_a_failed_metrics_rewrite_leaves_the_old_file_whole(tmp_path):
   with pytest.raises(ValueError):  # the second row has a key outside the header: DictWriter raises mid-write
     rewrite_csv(path, ["iteration", "episode_return"], [{"iteration": 1, "episode_return": 3.0}, {"sps": 1.0}])
   assert open(path).read() == before
+
+
+def _hold(run_dir):
+  """A process that holds run_dir's lock until killed."""
+  holder = subprocess.Popen([sys.executable, "-c", "import sys, time; from hrl_mjx.runs import RunLock; "
+                             "RunLock(sys.argv[1]); print('held', flush=True); time.sleep(600)", str(run_dir)],
+                            stdout=subprocess.PIPE, text=True)
+  assert holder.stdout.readline().strip() == "held"
+  return holder
+
+
+def test_a_locked_run_dir_is_refused_and_a_dead_holders_lock_taken_over(trained, tmp_path):
+  """A second training, resume or overwrite into a folder that a live training holds is refused with the holder's
+  pid and host, the folder untouched; once the holder is killed (-9), the next training takes the lock over."""
+  import socket
+
+  run = tmp_path / "run"
+  shutil.copytree(trained, run)
+  holder = _hold(run)
+  before = sorted(os.listdir(run)), open(run / "metrics.csv").read(), open(run / "config.yaml").read()
+  try:
+    for args in ([f"resume={run}"], [*TINY, f"run_dir={run}", "overwrite=true"]):
+      proc = cli("hrl_mjx.train", *args, check=False)
+      lines = [line for line in proc.stderr.splitlines() if line.strip()]
+      assert proc.returncode == 2 and len(lines) == 1, proc.stderr[-2000:]
+      assert f"is in use by pid {holder.pid} on {socket.gethostname()}" in lines[0], lines[0]
+    assert (sorted(os.listdir(run)), open(run / "metrics.csv").read(), open(run / "config.yaml").read()) == before
+  finally:
+    holder.send_signal(signal.SIGKILL)
+    holder.wait()
+  fresh = tmp_path / "fresh"
+  fresh.mkdir()
+  dead = _hold(fresh)
+  dead.send_signal(signal.SIGKILL)
+  dead.wait()
+  proc = train(fresh, 1, check=False)
+  assert proc.returncode == 0, proc.stderr[-2000:]
+  assert f"took over the lock of {fresh} from pid {dead.pid}" in proc.stderr
+  assert not os.path.exists(fresh / ".lock") and os.path.isfile(fresh / "metrics.csv")  # released at the end

@@ -132,6 +132,10 @@ class GraspConfig:
         ("object_x", self.object_x[0] <= self.object_x[1], "a (low, high) pair with low <= high"),
         ("object_y", self.object_y[0] <= self.object_y[1], "a (low, high) pair with low <= high"),
     ]
+    for f in dataclasses.fields(self):  # inf and nan pass the range checks below
+      values = getattr(self, f.name) if isinstance(getattr(self, f.name), tuple) else (getattr(self, f.name),)
+      if any(isinstance(v, float) and not np.isfinite(v) for v in values):
+        raise ValueError(f"env.{f.name}={getattr(self, f.name)!r} is invalid: must be finite")
     for key, ok, allowed in checks:
       if not ok:
         raise ValueError(f"env.{key}={getattr(self, key)!r} is invalid: must be {allowed}")
