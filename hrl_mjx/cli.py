@@ -249,6 +249,19 @@ def build_launch(cfg: DictConfig) -> LaunchConfig:
   return launch
 
 
+def multirun_jobs(overrides: list[str]) -> list[list[str]]:
+  """The overrides of each job of a multirun (`-m tau=5,10 seed=range(3)`: the product of the sweeps, in the
+  order Hydra's basic sweeper runs them), so that every job is checked before the first starts."""
+  import itertools
+
+  from hydra.core.override_parser.overrides_parser import OverridesParser
+
+  parsed = OverridesParser.create().parse_overrides(overrides)
+  choices = [[f"{o.get_key_element()}={v}" for v in o.sweep_string_iterator()] if o.is_sweep_override() else [line]
+             for o, line in zip(parsed, overrides)]
+  return [list(job) for job in itertools.product(*choices)]
+
+
 _MISSING = object()
 
 

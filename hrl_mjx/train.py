@@ -19,8 +19,8 @@ import hydra
 from omegaconf import DictConfig, OmegaConf
 
 from hrl_mjx.cli import (CONFIG_DIR, LAUNCH_KEYS, TRAIN_KEYS, UsageError, build_configs, build_launch,  # noqa: F401
-                         check_logger, compose, enable_compilation_cache, fail, one_line, register_configs,
-                         unknown_override, with_task_option)
+                         check_logger, compose, enable_compilation_cache, fail, multirun_jobs, one_line,
+                         register_configs, unknown_override, with_task_option)
 from hrl_mjx.runs import (RunLock, check_run_dir, check_skills, check_unlocked, holds_run,  # noqa: F401
                           rewrite_csv, widen_csv)
 
@@ -304,9 +304,22 @@ def prevalidate(argv: list[str]) -> None:
   a bad value exits with one line and code 2 and leaves nothing on disk. A multirun's values are
   checked per job, inside main()."""
   check_override_keys(argv)
-  if any(a in ("-m", "--multirun") for a in argv):
-    return
   overrides = [a for a in argv if "=" in a and not a.startswith(("-", "hydra"))]
+  if any(a in ("-m", "--multirun") for a in argv):
+    try:
+      for i, job in enumerate(multirun_jobs(overrides)):  # every job's values, before the first job starts
+        try:
+          cfg = compose(job)
+          train_cfg, env_cfg = build_configs(cfg)
+          check_skills(train_cfg, env_cfg)
+          check_logger(cfg)
+        except UsageError as e:
+          raise UsageError(f"{e} (multirun job {i}: {' '.join(a for a in job if a not in overrides)})") from None
+    except UsageError as e:
+      fail(e, 2)
+    except Exception as e:  # Hydra's own: bad sweep syntax
+      fail(one_line(e), 2)
+    return
   try:
     cfg = compose(overrides)
     if cfg.resume:

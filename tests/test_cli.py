@@ -134,6 +134,19 @@ def test_bad_input_one_line_exit_2_nothing_written(tmp_path, arg, key):
   assert not (tmp_path / "r").exists()
 
 
+def test_a_multirun_checks_every_job_before_the_first_starts(tmp_path):
+  from hrl_mjx.cli import multirun_jobs
+
+  assert multirun_jobs(["tau=5,10", "seed=range(0,2)", "envs=8"]) == [
+      ["tau=5", "seed=0", "envs=8"], ["tau=5", "seed=1", "envs=8"], ["tau=10", "seed=0", "envs=8"],
+      ["tau=10", "seed=1", "envs=8"]]
+  proc = cli("hrl_mjx.train", "-m", *TINY, "tau=10,0", f"run_dir={tmp_path / 'sweep'}", check=False)
+  lines = [line for line in proc.stderr.splitlines() if line.strip()]
+  assert proc.returncode == 2 and len(lines) == 1 and "tau=0 is invalid" in lines[0] and "multirun job 1" in lines[0], \
+      proc.stderr[-2000:]
+  assert not (tmp_path / "sweep").exists()
+
+
 def test_evaluate_of_a_missing_run_writes_nothing(tmp_path):
   proc = cli("hrl_mjx.evaluate", f"run_dir={tmp_path / 'none'}", check=False)
   lines = [line for line in proc.stderr.splitlines() if line.strip()]
