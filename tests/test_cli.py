@@ -154,9 +154,11 @@ def test_evaluate_of_a_missing_run_writes_nothing(tmp_path):
   assert not (tmp_path / "none").exists()
 
 
-def test_existing_run_is_not_overwritten(trained):
+@pytest.mark.parametrize("extra", [[], ["overwrite=no"], ["overwrite=off"], ["overwrite=false"]])
+def test_existing_run_is_not_overwritten(trained, extra):
+  """Also when overwrite is given a false-like YAML word (it used to be read as true)."""
   before = open(os.path.join(trained, "metrics.csv")).read()
-  proc = cli("hrl_mjx.train", *TINY, f"run_dir={trained}", check=False)
+  proc = cli("hrl_mjx.train", *TINY, f"run_dir={trained}", *extra, check=False)
   assert proc.returncode == 2 and "already holds a run" in proc.stderr
   assert open(os.path.join(trained, "metrics.csv")).read() == before
 
