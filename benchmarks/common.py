@@ -15,9 +15,9 @@ RESULTS_DIR = os.path.join(os.path.dirname(__file__), "results")
 def cpu_model(path: str = "/proc/cpuinfo") -> str:
   """The CPU's model name, family/model numbers and widest vector ISA from /proc/cpuinfo (Linux), else ''.
 
-  One seed's CPU training can differ between CPUs (RESULTS, session 30: the tests' tiny run on an Intel CPU
-  and on an AMD EPYC), and a masked name ("AMD EPYC") hides the generation, whose vector width XLA compiles
-  for; so a CPU figure names all three."""
+  One seed's CPU training can differ between CPUs (the tests' tiny run differs between an Intel CPU and an
+  AMD EPYC), and a masked name ("AMD EPYC") hides the generation, whose vector width XLA compiles for; so a
+  CPU figure names all three."""
   try:
     with open(path) as f:
       first = f.read().split("\n\n")[0]  # the first processor's block

@@ -2,7 +2,7 @@
 for the raw physics scan, the rollout alone, and the flat and hierarchical iterations.
 
     python benchmarks/compile_breakdown.py                 # CPU or GPU, 64 envs
-    python benchmarks/compile_breakdown.py --envs 4096     # issue 5's size
+    python benchmarks/compile_breakdown.py --envs 4096     # the GPU size of benchmarks/throughput.py
 
 The persistent compilation cache is not used here (every row compiles from scratch). The HLO size
 (characters of the lowered module) shows how much program each stage adds.

@@ -1,4 +1,4 @@
-"""Scene levers of issue 5, one at a time: raw GraspEnv.step steps/s of each solver setting, and
+"""Physics speed levers, one at a time: raw GraspEnv.step steps/s of each solver setting, and
 whether the scripted grasp still lifts the box with it.
 
     python benchmarks/levers.py --envs 64                # CPU: ratios only
@@ -16,7 +16,6 @@ import os
 import sys
 
 import jax
-import numpy as np
 
 sys.path.insert(0, os.path.dirname(__file__))
 from common import report  # noqa: E402

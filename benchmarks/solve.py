@@ -1,4 +1,4 @@
-"""Issue 6's table: experiment=solve over several seeds, with and without the paper's bias, and flat PPO.
+"""The table of experiment=solve over several seeds, with and without the paper's bias, and flat PPO.
 
     python benchmarks/solve.py --seeds 3 --out runs/solve_seeds        # GPU: 3 seeds x 256 envs in one program per cell
     python benchmarks/solve.py --quick --out /tmp/solve_quick          # CPU smoke: tiny sizes, minutes

@@ -35,10 +35,10 @@ if (_gl := default_mujoco_gl()) is not None:
   os.environ["MUJOCO_GL"] = _gl
 
 
-# On CPU, XLA could hang for good at a few hundred envs and more (2-core machine, jax 0.10): two of
-# jaxlib's batched LAPACK Cholesky kernels (MJX's Newton solver) each waited on the intra-op thread
+# On CPU, XLA can hang for good at a few hundred envs and more (2-core machine, jax 0.10): two of
+# jaxlib's batched LAPACK Cholesky kernels (MJX's Newton solver) each wait on the intra-op thread
 # pool for work that only the pool's other, equally blocked thread could run. With XLA's
-# concurrency-optimised scheduler off it did not happen (benchmarks/RESULTS.md). The GPU backend
+# concurrency-optimised scheduler off it does not happen (docs/reliability.md). The GPU backend
 # ignores xla_cpu_ flags; a value the user sets in XLA_FLAGS is kept.
 CPU_SCHEDULER_FLAG = "--xla_cpu_enable_concurrency_optimized_scheduler=false"
 

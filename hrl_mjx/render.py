@@ -230,7 +230,7 @@ def write_media(model, qpos, qvel, alpha, out: str, fps: float = 50, width: int 
   return {"filmstrip": filmstrip, "video": video.path, "frames": episodes * length, "episode_length": length}
 
 
-TRAJ_KEYS = ("s_qpos", "s_qvel", "s_alpha")  # as benchmarks/gpu_common.sh's save_traj writes them
+TRAJ_KEYS = ("s_qpos", "s_qvel", "s_alpha")  # trajectory()'s arrays, as benchmarks/gpu_setup.sh's save_traj saves them
 
 
 def load_traj(path: str, nq: int, nv: int):

@@ -19,7 +19,7 @@ def shaped(d: jnp.ndarray, scale: float | None = None) -> jnp.ndarray:
   The -1 makes the shaped term 0 far away instead of -1: eq. 15 becomes 1 - tanh(scale d) in [0, 1].
   A constant changes no optimal policy of a fixed-length episode, but a reward near -1 on every step
   gives value targets near -1 / (1 - gamma), which the critic needs hundreds of updates to reach while
-  the advantages are noise (measured: no learning in 300k CPU steps with it, see benchmarks/RESULTS.md).
+  the advantages are noise (measured: no learning in 300k CPU steps with it).
   """
   return d if scale is None else jnp.tanh(scale * d) - 1.0
 

@@ -206,8 +206,8 @@ def load_run(run_dir: str, checkpoint: str = "latest", near_start: float | None 
              env_overrides: dict | None = None):
   """(trainer, state, step): the run's trainer, rebuilt from its config.yaml, and its checkpoint.
 
-  env_cls: the env class to build the trainer on (default: the run's task); a GraspEnv subclass that changes
-  what the policy's actions do probes a trained policy (benchmarks/claw_probe.py).
+  env_cls: the env class to build the trainer on (default: the run's task), e.g. a GraspEnv subclass that
+  changes what the policy's actions do, to probe what a trained policy relies on.
 
   near_start: the env's share of episodes starting near the object, in the trainer's episodes
   (evaluate, render); 0 (default): the paper's home starts, whatever the run trained on; None: as trained.

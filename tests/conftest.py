@@ -24,10 +24,10 @@ BATCH = 8  # envs in the shared batched functions
 # so that the two workers end together; the first worker starts on test_cli, whose `trained` run compiles the
 # tests' TINY iteration, while the second starts on test_env, which needs none of it. The files after them
 # train TINY too (throughput --quick, the notebooks, the 1-device distributed run) and find it in the
-# persistent cache. Files not named here go last, in pytest's order.
+# persistent cache. Files not named here (short ones) go last, in pytest's order.
 FILE_ORDER = ["test_cli.py", "test_env.py", "test_tasks.py", "test_reproducible.py", "test_benchmarks.py", "test_install.py",
-              "test_notebooks.py", "test_reliability.py",
-              "test_distributed.py", "test_render.py", "test_rollout.py", "test_skills.py", "test_claw_probe.py"]
+              "test_notebooks.py", "test_reliability.py", "test_distributed.py", "test_render.py", "test_rollout.py",
+              "test_skills.py"]
 
 
 def pytest_collection_modifyitems(items):
@@ -52,10 +52,10 @@ def batch_step(env):
 
 @pytest.fixture(scope="session")
 def trained(tmp_path_factory, worker_id):
-  """A tiny CLI training run shared, read-only, by the CLI, reliability, render, probe and skills tests (a test
-  that writes into a run copies it first). Trained once per session: pytest-xdist's workers share the parent
-  of their temporary folders, and the first worker to ask trains it there under a lock while the others wait
-  (each worker used to train its own, 40 iterations that compile and run for minutes on 2 cores)."""
+  """A tiny CLI training run shared, read-only, by the CLI, reliability, render, rollout and skills tests (a test
+  that writes into a run copies it first). Trained once per session, not once per worker (40 iterations that
+  compile and run for minutes on 2 cores): pytest-xdist's workers share the parent of their temporary folders,
+  and the first worker to ask trains it there under a lock while the others wait."""
   import fcntl
   import shutil
 

@@ -1,6 +1,7 @@
-"""The benchmark scripts keep working: benchmarks/throughput.py in its tiny CPU size.
+"""The benchmark scripts keep working: benchmarks/throughput.py in its tiny CPU size, and tau_sweep.py's (and
+solve.py's) cells, chunks, merges and summaries on a toy env or stand-in commands.
 
-Its brax row is also our brax compatibility check: brax's own ppo.train trains GraspEnv unmodified.
+throughput's brax row is also our brax compatibility check: brax's own ppo.train trains GraspEnv unmodified.
 """
 
 import json
@@ -9,7 +10,6 @@ import os
 import pytest
 
 from benchmarks import throughput
-from cli_utils import slow
 
 
 def test_throughput_quick_compares_all_trainers(tmp_path):
@@ -46,30 +46,6 @@ def test_throughput_quick_trains_the_tests_tiny_cli_config(tmp_path, monkeypatch
   (env, cfg), = seen
   assert env.config == env_cfg
   assert dataclasses.replace(cfg, total_steps=train_cfg.total_steps, checkpoint_every=train_cfg.checkpoint_every) == train_cfg
-
-
-def test_compile_log_sums_each_tests_compiles_traces_and_lowerings(tmp_path):
-  """benchmarks/compile_log.py reads the lines compile_log_site/sitecustomize.py writes (time, pid, test, JAX's
-  message) and sums them per test, phase (call/setup) folded in; other records are left out."""
-  from benchmarks import compile_log
-
-  lines = [
-      ("1.0", "7", "tests/a.py::t (setup)", "Finished tracing + transforming iteration for pjit in 2.5 sec"),
-      ("1.1", "7", "tests/a.py::t (call)", "Finished jaxpr to MLIR module conversion jit(iteration) in 1.25 sec"),
-      ("1.2", "7", "tests/a.py::t (call)", "Finished XLA compilation of jit(iteration) in 30.5 sec"),
-      ("1.3", "8", "tests/b.py::u (call)", "Persistent compilation cache hit for 'jit_iteration'"),
-      ("1.4", "8", "tests/b.py::u (call)", "Finished XLA compilation of jit(step) in 1e-2 sec"),
-      ("1.5", "8", "-", "Compiling jit(step) with global shapes and types"),
-  ]
-  log = tmp_path / "c.tsv"
-  log.write_text("".join("\t".join(f) + "\n" for f in lines) + "a line cut short\n")
-  rows = compile_log.main([str(log), "--out", str(tmp_path / "c.json")])
-  by = {r["test"]: r for r in rows}
-  assert set(by) == {"tests/a.py::t", "tests/b.py::u"}
-  assert (by["tests/a.py::t"]["compile_s"], by["tests/a.py::t"]["trace_s"], by["tests/a.py::t"]["lower_s"]) == (30.5, 2.5, 1.2)
-  assert by["tests/a.py::t"]["total_s"] == 34.2 and by["tests/b.py::u"]["cache_hits"] == 1
-  record = json.loads((tmp_path / "c.json").read_text())
-  assert record["processes"] == 2 and [c["program"] for c in record["compiles"]] == ["jit(iteration)"]
 
 
 def test_max_difference_sees_one_changed_leaf():
@@ -234,162 +210,6 @@ def test_sweep_summary_pools_the_seeds_of_a_cell_across_sweeps(tmp_path):
     tau_sweep.main(["--summarize", str(tmp_path / "missing"), "--out", str(tmp_path / "sum3")])
 
 
-def test_pad_contact_a_damped_claw_sinks_less_into_the_box_and_still_lifts_it(tmp_path):
-  """MuJoCo's C engine (no compile): the scene file's claw reaches the box in about one control step and sinks its pads
-  about 1 cm into each face; at finger_damping 20 it takes longer and sinks less; both lift the box."""
-  from benchmarks import pad_contact
-
-  out = tmp_path / "pad.json"
-  fast, damped = pad_contact.main(["--engine", "mujoco", "--damping", "1", "20", "--offsets", "0", "--out", str(out)])
-  assert (fast["finger_damping"], damped["finger_damping"]) == (1.0, 20.0)
-  assert fast["contact_ms"] < damped["contact_ms"] <= 100
-  assert fast["sink_mm"] > 8 and 1 < damped["sink_mm"] < 6, (fast, damped)
-  assert fast["lift_cm"] > 4 and damped["lift_cm"] > 4
-  assert json.loads(out.read_text())["rows"] == [fast, damped]
-
-
-def test_tf32_emulation_rounds_every_dot_input_to_ten_mantissa_bits_and_only_inside_its_scope():
-  """benchmarks/tf32_probe.py: round to nearest even at 10 mantissa bits, in jnp.dot, @ and einsum alike,
-  forward and backward, and only at the default precision."""
-  import jax
-  import jax.numpy as jnp
-  import numpy as np
-
-  from benchmarks.tf32_probe import emulate_tf32, to_tf32
-
-  ulp = 2.0**-10  # TF32's spacing at 1
-  x = jnp.array([1 + ulp / 4, 1 + ulp / 2, 1 + 1.5 * ulp, -(1 + 0.75 * ulp), 3.0], jnp.float32)
-  np.testing.assert_array_equal(to_tf32(x), [1, 1, 1 + 2 * ulp, -(1 + ulp), 3.0])
-  tiny = float(to_tf32(jnp.float32(1e-30)))
-  assert tiny != 1e-30 and abs(tiny - 1e-30) / 1e-30 < ulp  # rounded, and keeps its exponent
-  assert to_tf32(jnp.arange(3)).dtype == jnp.int32  # non-float inputs pass through
-
-  a = jnp.full((3, 3), 1 + 2.0**-12, jnp.float32)
-  f = lambda a: (jnp.dot(a, a), a @ a, jnp.einsum("ij,jk->ik", a, a))
-  exact = 3 * (1 + 2.0**-12) ** 2
-  before = jax.jit(f)(a)  # jnp's own jitted functions now hold float32 traces of these shapes
-  with emulate_tf32():
-    inside = jax.jit(lambda a: f(a))(a)
-  outside = jax.jit(lambda a: f(a))(a)
-  for r in before + outside:
-    assert abs(float(r[0, 0]) - exact) < 1e-6
-  for r in inside:
-    assert float(r[0, 0]) == 3.0
-
-  # As on a GPU: a dot asked for at the highest precision stays float32, and the gradient's dots are
-  # rounded too (d sum(a @ a) / da = 6 (1 + 2^-12) in float32, 6 from TF32 inputs), not zeroed.
-  grad = jax.grad(lambda a: (a @ a).sum())
-  with emulate_tf32():
-    with jax.default_matmul_precision("highest"):
-      high = jax.jit(lambda a: a @ a)(a)
-    g_tf32 = jax.jit(grad)(a)
-  assert abs(float(high[0, 0]) - exact) < 1e-6
-  np.testing.assert_array_equal(g_tf32, np.full((3, 3), 6.0, np.float32))
-  assert abs(float(grad(a)[0, 0]) - 6 * (1 + 2.0**-12)) < 1e-6
-
-
-def _dots(jaxpr, found):
-  """(precision, whether every float32 input comes straight from a reduce_precision) of each dot_general
-  in `jaxpr` and the jaxprs nested in its equations (scan, cond, pjit bodies)."""
-  import numpy as np
-
-  made = {id(v): e.primitive.name for e in jaxpr.eqns for v in e.outvars}
-  for e in jaxpr.eqns:
-    if e.primitive.name == "dot_general":
-      floats = [v for v in e.invars if v.aval.dtype == np.float32]
-      found.append((e.params["precision"], bool(floats) and all(made.get(id(v)) == "reduce_precision" for v in floats)))
-    for value in e.params.values():
-      for sub in value if isinstance(value, (tuple, list)) else (value,):
-        sub = getattr(sub, "jaxpr", sub)  # a ClosedJaxpr holds its Jaxpr
-        if hasattr(sub, "eqns"):
-          _dots(sub, found)
-  return found
-
-
-@slow
-def test_tf32_training_rounds_networks_gradients_and_physics_but_not_a_highest_precision_physics():
-  """tf32_probe --train traces the whole training iteration under the emulation: every default-precision dot
-  (rollout physics, the networks and PPO's gradients) gets TF32 inputs, as on a GPU; under
-  env.physics_precision=highest the physics' dots stay float32 and only the networks' are rounded."""
-  import jax
-
-  from benchmarks.tf32_probe import at_default_precision, emulate_tf32
-  from cli_utils import TINY
-  from hrl_mjx.tasks.grasp import GraspEnv
-  from hrl_mjx.train import build_configs, compose
-  from hrl_mjx.trainer import make_trainer
-
-  found = {}
-  for precision in ("default", "highest"):
-    train_cfg, env_cfg = build_configs(compose([*TINY, f"env.physics_precision={precision}"]))
-    trainer = make_trainer(GraspEnv(env_cfg), train_cfg)
-    state = jax.eval_shape(trainer.init, jax.random.PRNGKey(0))
-    with emulate_tf32():
-      found[precision] = _dots(jax.make_jaxpr(trainer.iteration)(state).jaxpr, [])
-  for precision, dots in found.items():
-    rounded = [r for p, r in dots if at_default_precision(p)]
-    assert rounded and all(rounded), precision  # every default-precision dot, none missed
-    assert not any(r for p, r in dots if not at_default_precision(p)), precision
-  default, highest = found["default"], found["highest"]
-  assert len(highest) == len(default)
-  kept = sum(not at_default_precision(p) for p, _ in highest) - sum(not at_default_precision(p) for p, _ in default)
-  assert kept > 50  # the physics' dots (test_env: over 50 in one step alone)
-  assert sum(at_default_precision(p) for p, _ in highest) > 0  # the networks' dots, forward and backward
-
-
-@slow
-def test_tf32_probe_plays_a_run_under_both_physics_and_its_float32_half_is_evaluates(trained, tmp_path):
-  """tf32_probe --runs: a run's deterministic policy under float32 physics gives exactly hrl_mjx.evaluate's
-  summary (same episodes and seed); under the emulated TF32 physics the same policy scores differently;
-  a folder that holds no run is refused before anything is compiled."""
-  import shutil
-
-  from benchmarks import tf32_probe
-  from hrl_mjx.evaluate import evaluate
-
-  run = str(tmp_path / "run")
-  shutil.copytree(trained, run, ignore=shutil.ignore_patterns("eval*"))
-  (latest,) = os.listdir(os.path.join(run, "checkpoints", "latest"))  # ITERS (the shared run is read-only)
-  row = tf32_probe.policy_row(run, 4, 7)
-  s = evaluate(run, 4, 7)
-  keys = ("episode_return", "reached_rate", "grasped_rate", "lifted_rate", "success_rate")
-  assert row["step"] == s["step"] == int(latest) and row["episodes"] == 4
-  assert {k: row[f"{k}_f32"] for k in keys} == {k: s[k] for k in keys}
-  # Any difference: with the emulation a no-op the two halves are the same program on the same episodes, bit
-  # for bit. Its size depends on the policy (8e-5 of the return for TINY's run on an AMD EPYC, session 31).
-  assert row["episode_return_tf32"] != row["episode_return_f32"], row
-  with pytest.raises(SystemExit, match="error: run_dir=.* is invalid"):
-    tf32_probe.main(["--runs", str(tmp_path / "missing"), "--out", str(tmp_path / "x.json")])
-  assert not (tmp_path / "x.json").exists()
-
-
-def test_tf32_probe_train_resumes_a_stopped_run_with_its_saved_config(trained, tmp_path, monkeypatch):
-  """--train resume=R continues R as the CLI does: R's saved config (its folder, seed, env) with
-  total_steps from the command line, not a fresh default run in a new folder. Training and evaluation
-  are replaced by recorders: what is checked is the config they are handed."""
-  import shutil
-
-  from omegaconf import OmegaConf
-
-  from benchmarks import tf32_probe
-  from cli_utils import ITERS, STEPS_PER_ITER
-  from hrl_mjx import evaluate, train
-
-  run = str(tmp_path / "run")
-  shutil.copytree(trained, run)
-  saved = OmegaConf.load(os.path.join(run, "config.yaml"))
-  seen = {}
-  monkeypatch.setattr(train, "run", lambda cfg: (seen.setdefault("cfg", cfg).run_dir, None))
-  monkeypatch.setattr(evaluate, "evaluate", lambda run_dir, episodes, seed: {k: 0 for k in (
-      "step", "episodes", "episode_return", "reached_rate", "grasped_rate", "lifted_rate", "success_rate",
-      "alpha_start", "alpha_end")})
-  row = tf32_probe.train_row([f"resume={run}", f"total_steps={(ITERS + 5) * STEPS_PER_ITER}"], 4, 0)
-  cfg = seen["cfg"]
-  assert cfg.run_dir == run == row["run_dir"] and cfg.resume == run
-  assert cfg.total_steps == (ITERS + 5) * STEPS_PER_ITER != saved.total_steps
-  assert cfg.env == saved.env and cfg.envs == saved.envs and cfg.tau == saved.tau
-
-
 def test_cpu_model_names_the_first_processor_its_family_and_vector_isa(tmp_path):
   """A masked model name ("AMD EPYC") is not enough to say which CPU trained a run: the family, model and
   widest vector ISA are added; the first processor's block only; no cpuinfo gives ''."""
@@ -417,7 +237,7 @@ def test_a_sweep_cell_cut_between_chunks_continues_to_the_state_of_an_uncut_run(
   """train_in_chunks: a run given no chunk (scans of progress_chunk iterations, each ticking on_chunk), and the
   same run in chunks of 1 iteration (progress_chunk's own size: one program for both) cut after its second chunk
   and started again from its folder, end in the same state with the same metrics; the learning rate (linear to 0)
-  counts the whole run's updates in every chunk."""
+  counts the whole run's updates in every chunk. (The config of the next test: one chunk program for both.)"""
   import jax
   import numpy as np
 
@@ -427,14 +247,14 @@ def test_a_sweep_cell_cut_between_chunks_continues_to_the_state_of_an_uncut_run(
   from hrl_mjx.trainer import make_trainer
   from toy_env import CountingEnv
 
-  cfg = TrainConfig(tau=5, envs=2, episode_length=20, windows_per_iter=2, num_minibatches=1, total_steps=120,
+  cfg = TrainConfig(tau=5, envs=2, episode_length=20, windows_per_iter=2, num_minibatches=1, total_steps=140,
                     mode="hierarchical", worker_hidden=(8,), manager_hidden=(8,), lr_schedule="linear")
   trainer = make_trainer(CountingEnv([7.0, 0.0]), cfg)
-  assert cfg.num_iterations == 6
+  assert cfg.num_iterations == 7
   states = jax.vmap(trainer.init)(jax.random.split(jax.random.PRNGKey(0), 2))
   ticks = []
   whole, whole_m, *_, first = train_in_chunks(trainer, states, on_chunk=ticks.append)
-  assert first == 0 and ticks == [1] * 6  # 6 iterations: the largest divisor up to 6 / PROGRESS_CHUNKS, at least 1
+  assert first == 0 and ticks == [1] * 7  # 7 iterations: the largest divisor up to 7 / PROGRESS_CHUNKS, at least 1
 
   class Cut(Exception):
     pass
@@ -456,13 +276,13 @@ def test_a_sweep_cell_cut_between_chunks_continues_to_the_state_of_an_uncut_run(
   cut, cut_m, _, train_s, first = train_in_chunks(trainer, states, 1, partial, on_compiled=started.append)
   assert saved == [1, 2] and first == 2 and started == [2] and train_s > 0
   same = jax.tree.map(lambda a, b: np.array_equal(np.asarray(a), np.asarray(b)), whole, cut)
-  assert all(jax.tree.leaves(same)) and np.asarray(cut.iteration).tolist() == [6, 6]
-  assert set(cut_m) == set(whole_m) and all(cut_m[k].shape == (2, 6) for k in cut_m)
+  assert all(jax.tree.leaves(same)) and np.asarray(cut.iteration).tolist() == [7, 7]
+  assert set(cut_m) == set(whole_m) and all(cut_m[k].shape == (2, 7) for k in cut_m)
   for k in whole_m:
     np.testing.assert_array_equal(cut_m[k], whole_m[k], err_msg=k)
   # A folder whose last chunk was kept trains nothing more.
   again, again_m, compile_s, train_s, first = train_in_chunks(trainer, states, 1, partial)
-  assert first == 6 and compile_s == train_s == 0.0 and int(again.iteration[0]) == 6
+  assert first == 7 and compile_s == train_s == 0.0 and int(again.iteration[0]) == 7
   np.testing.assert_array_equal(again_m["episode_return"], whole_m["episode_return"])
 
 

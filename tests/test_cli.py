@@ -1,4 +1,4 @@
-"""The CLI end to end, in subprocesses: train (and learn), evaluate, resume, multirun, bad input."""
+"""The CLI end to end: train (and learn), what evaluate writes, multirun, bad input (resume: test_reliability)."""
 
 import json
 import os
@@ -33,12 +33,15 @@ def test_tiny_training_beats_the_random_policy_on_reach(trained):
 
 
 def test_evaluate_writes_alpha_trace_and_summary(trained, tmp_path):
+  """What `python -m hrl_mjx.evaluate run_dir=R episodes=3` writes, through the function it calls (in this
+  process, so that the next test reuses its traces; test_install runs the command itself)."""
   import shutil
+
+  from hrl_mjx.evaluate import evaluate
 
   run = str(tmp_path / "run")  # the shared run stays read-only
   shutil.copytree(trained, run)
-  out = cli("hrl_mjx.evaluate", f"run_dir={run}", "episodes=3").stdout
-  assert "success" in out and "reached" in out
+  evaluate(run, 3)
   rows = read_csv(os.path.join(run, "eval", "alpha_trace.csv"))
   assert list(rows[0]) == ["episode", "t", "alpha"] and len(rows) == 3 * 50
   alpha = np.array([float(r["alpha"]) for r in rows]).reshape(3, 50)
@@ -81,19 +84,6 @@ def test_evaluate_can_sample_the_actions_as_training_does(trained, tmp_path):
     evaluate(run, 3, sample="yes")
   with pytest.raises(UsageError, match="seed="):
     evaluate(run, 3, seed="abc")
-
-
-def test_resume_continues_from_latest(trained, tmp_path):
-  import shutil
-
-  run = str(tmp_path / "run")  # the shared run stays read-only
-  shutil.copytree(trained, run)
-  cli("hrl_mjx.train", f"resume={run}", f"total_steps={(ITERS + 2) * STEPS_PER_ITER}")
-  rows = read_csv(os.path.join(run, "metrics.csv"))
-  assert [int(r["iteration"]) for r in rows] == list(range(1, ITERS + 3))
-  assert float(rows[-1]["episodes"]) == 32 * (ITERS + 2)
-  assert os.listdir(os.path.join(run, "checkpoints", "latest")) == [str(ITERS + 2)]
-  assert len(read_csv(os.path.join(trained, "metrics.csv"))) == ITERS
 
 
 def test_multirun_one_folder_per_job_and_seeds_differ(trained, tmp_path):
@@ -156,7 +146,7 @@ def test_evaluate_of_a_missing_run_writes_nothing(tmp_path):
 
 @pytest.mark.parametrize("extra", [[], ["overwrite=no"], ["overwrite=off"], ["overwrite=false"]])
 def test_existing_run_is_not_overwritten(trained, extra):
-  """Also when overwrite is given a false-like YAML word (it used to be read as true)."""
+  """Also when overwrite is given a false-like YAML word (no, off, false: each means false, not a non-empty string)."""
   before = open(os.path.join(trained, "metrics.csv")).read()
   proc = cli("hrl_mjx.train", *TINY, f"run_dir={trained}", *extra, check=False)
   assert proc.returncode == 2 and "already holds a run" in proc.stderr

@@ -1,4 +1,4 @@
-"""Data parallelism (issue 9) on fake CPU devices: 1 device, 4 devices and 2 processes x 2 devices
+"""Data parallelism on fake CPU devices: 1 device, 4 devices and 2 processes x 2 devices
 train the same global batch to the same parameters and metrics, up to float reduction order.
 
 The runs go through hrl_mjx.train.run in fresh processes (tests/distributed_script.py): this

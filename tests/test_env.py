@@ -93,7 +93,7 @@ def test_reset_state_matches_a_full_forward(env, batch_reset, batch_step):
 
 def test_reset_region_and_min_distance(env, batch_reset):
   cfg = env.config
-  obj_id, hand_id = env.mj_model.site("object").id, env.mj_model.site("hand").id
+  obj_id = env.mj_model.site("object").id
   xy, dist, home = [], [], []
   for i in range(32):  # 256 resets
     s = batch_reset(jax.random.PRNGKey(100 + i))
@@ -156,15 +156,25 @@ def test_nan_physics_ends_episode_only(env, batch_reset, batch_step):
   np.testing.assert_allclose(nxt.pipeline_state.qpos[0], state.pipeline_state.qpos[0])
 
 
-def test_cartesian_actions_move_the_hand_and_grasp():
+def home_starts(starts, n: int):
+  """n home starts (hand at home, claw open, object at rest) of the `starts` fixture's batch: the cartesian tests
+  start from these, so that no other reset program is compiled for them."""
+  cfg, _, _, state = starts
+  held = np.asarray(state.metrics["grasped"]) == 1.0
+  near = ~held & (np.asarray(state.metrics["hand_object_dist"]) < cfg.near_height + 2 * cfg.near_noise)
+  home = np.flatnonzero(~held & ~near)[:n]
+  assert len(home) == n
+  return jax.tree.map(lambda x: x[home], state)
+
+
+def test_cartesian_actions_move_the_hand_and_grasp(starts):
   """action_mode=cartesian: actions move the hand target by hand_step, the hand follows by IK, and a
   cartesian scripted grasp lifts the box; r_gripper carries the grip_grasp / grip_lift terms."""
   env = GraspEnv(action_mode="cartesian", hand_step=0.01, grip_grasp=1.5, grip_lift=3.0)
   assert env.action_size == 4 and env.observation_size == 27
   n = 4
-  reset = jax.jit(jax.vmap(env.reset))
   step = jax.jit(jax.vmap(env.step))
-  state = reset(jax.random.split(jax.random.PRNGKey(5), n))
+  state = home_starts(starts, n)
   hand_id, obj_id = env.mj_model.site("hand").id, env.mj_model.site("object").id
   start = np.asarray(state.info["hand_target"])
   np.testing.assert_allclose(start, state.pipeline_state.site_xpos[:, hand_id], atol=1e-6)
@@ -203,7 +213,7 @@ def env_names(state) -> list[str]:
   return names
 
 
-def test_move_and_wall_costs_charge_every_reward():
+def test_move_and_wall_costs_charge_every_reward(starts):
   """move_cost: r_reacher, r_gripper and the task reward each lose move_cost * |xyz move|^2, the move
   clipped to [-1, 1] as the env carries it out; the claw command is free; the physics is unchanged.
   wall_cost charges only what the workspace clips off the move. (One env carries both costs: one
@@ -211,7 +221,7 @@ def test_move_and_wall_costs_charge_every_reward():
   kw = dict(action_mode="cartesian", hand_step=0.01, grip_grasp=1.5, grip_lift=3.0)  # the cartesian test's step
   free, costly = GraspEnv(**kw), GraspEnv(**kw, move_cost=0.1, wall_cost=0.5)
   free_step, costly_step = jax.jit(jax.vmap(free.step)), jax.jit(jax.vmap(costly.step))
-  state = jax.jit(jax.vmap(free.reset))(jax.random.split(jax.random.PRNGKey(6), 4))
+  state = home_starts(starts, 4)
   action = jnp.array([[0.5, 0.0, -3.0, 1.0], [0.0, 0.0, 0.0, -1.0], [1.0, 1.0, 1.0, 0.0], [-0.2, 0.1, 0.0, 1.0]])
   a, b = free_step(state, action), costly_step(state, action)
   assert np.all(np.asarray(a.info["hand_target"][:, 2]) > WORKSPACE_LO[2] + 0.02)  # no move here reaches a wall
@@ -239,7 +249,8 @@ def test_move_and_wall_costs_charge_every_reward():
 def starts():
   """The three kinds of start in one batch: near_start=0.3 and held_start=0.4 beside home starts kept at least
   min_start_dist=0.2 from the object (more than the default's closest: test_reset_region_and_min_distance), with
-  the cartesian test's step (one env, one reset compiled for the near, held, distance and contact-flag tests)."""
+  the cartesian test's step (one env, one reset compiled for the cartesian, cost, near, held, distance and
+  contact-flag tests)."""
   cfg = GraspConfig(action_mode="cartesian", hand_step=0.01, grip_grasp=1.5, grip_lift=3.0,
                     near_start=0.3, held_start=0.4, held_height=0.06, min_start_dist=0.2)
   env = GraspEnv(cfg)
@@ -345,8 +356,7 @@ def test_solver_keys_reach_the_mjx_model():
 
 
 def test_finger_damping_reaches_both_claw_joints_only():
-  """env.finger_damping sets both slide joints' damping (default: the scene file's 1) and nothing else;
-  benchmarks/pad_contact.py (its test in test_benchmarks.py) measures what it does to the first contact."""
+  """env.finger_damping sets both slide joints' damping (default: the scene file's 1) and nothing else."""
   fingers = [NUM_ARM_JOINTS, NUM_ARM_JOINTS + 1]  # the slide joints' dofs follow the arm's
   default, damped = np.asarray(GraspEnv().mjx_model.dof_damping), np.asarray(GraspEnv(finger_damping=20.0).mjx_model.dof_damping)
   np.testing.assert_array_equal(default[fingers], [1.0, 1.0])

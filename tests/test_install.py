@@ -2,7 +2,9 @@
 
 The venv gets the wheel (no editable link to the checkout) and sees the suite's own dependencies through a
 .pth file, so nothing is downloaded but the build backend. Then, from a temporary folder: the CLI's help
-and composed config, a tiny training run, evaluate, render and plots.
+and composed config, a tiny training run, evaluate, render and plots. These are the suite's runs of the
+evaluate and render commands' success paths and what they print (test_cli and test_render call the same
+functions in-process, where their tests share the traced programs).
 """
 
 import glob
@@ -63,9 +65,11 @@ def test_the_installed_cli_trains_evaluates_renders_and_plots_from_another_folde
   run(python, "-m", "hrl_mjx.train", *TINY, f"total_steps={2 * STEPS_PER_ITER}", f"run_dir={run_dir}", cwd=work)
   assert os.path.isfile(os.path.join(run_dir, "metrics.csv"))
   out = run(python, "-m", "hrl_mjx.evaluate", f"run_dir={run_dir}", "episodes=3", cwd=work).stdout
-  assert "success" in out and os.path.isfile(os.path.join(run_dir, "eval", "summary.json"))
-  run(python, "-m", "hrl_mjx.render", f"run_dir={run_dir}", "episodes=2", "width=160", "height=120", "strip_frames=6",
-      "fps=25", cwd=work)
+  assert "3 deterministic episodes" in out and "reached" in out and "success" in out, out
+  assert os.path.isfile(os.path.join(run_dir, "eval", "summary.json"))
+  out = run(python, "-m", "hrl_mjx.render", f"run_dir={run_dir}", "episodes=2", "width=160", "height=120",
+            "strip_frames=6", "fps=25", cwd=work).stdout
+  assert "100 frames (2 episodes of 50 steps" in out and "filmstrip.png" in out, out
   assert os.path.isfile(os.path.join(run_dir, "render", "filmstrip.png"))
   run(python, "-m", "hrl_mjx.plots", run_dir, "--out", str(work / "plots"), cwd=work)
   assert os.path.isfile(os.path.join(work, "plots", "return.png"))

@@ -1,4 +1,4 @@
-"""Reliability (issue 8): exact resume, determinism, SIGTERM, damaged checkpoints, divergence.
+"""Reliability: exact resume, determinism, SIGTERM, damaged checkpoints, divergence.
 
 All runs use test_cli's TINY config, so they share its compilation through the persistent cache.
 """
@@ -43,10 +43,15 @@ def assert_trees_equal(a, b):
     np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
 
 
-def test_resume_is_bit_exact(full_run, tmp_path):
+def test_resume_continues_from_latest_bit_exact(full_run, tmp_path):
+  """A run of 2 iterations resumed to 4 appends rows 3 and 4 and keeps checkpoint 4 alone, with the rows and
+  parameters of the uninterrupted 4-iteration run."""
   half = str(tmp_path / "half")
   train(half, 2)
   cli("hrl_mjx.train", f"resume={half}", f"total_steps={4 * STEPS_PER_ITER}")
+  rows = read_csv(os.path.join(half, "metrics.csv"))
+  assert [int(r["iteration"]) for r in rows] == [1, 2, 3, 4] and float(rows[-1]["episodes"]) == 32 * 4
+  assert os.listdir(os.path.join(half, "checkpoints", "latest")) == ["4"]
   assert rows_without_timing(half) == rows_without_timing(full_run)
   assert_trees_equal(params(half, 4), params(full_run, 4))
 
@@ -145,13 +150,18 @@ def test_checkpoint_written_on_a_gpu_loads_on_this_host(full_run, tmp_path):
   ckpt.close()
 
 
-def test_resume_by_a_newer_version_adds_its_columns(full_run, tmp_path):
-  """A run whose metrics.csv predates a metric (here its episode_alpha columns are cut out): resumed, the
-  header gains them, the older rows stay as they were with those cells blank, the new row has numbers."""
+def test_resume_by_a_newer_version_adds_its_columns_past_a_half_written_checkpoint(full_run, tmp_path):
+  """A run whose metrics.csv predates a metric (here its episode_alpha columns are cut out) and whose last save
+  was killed (kill -9 leaves orbax's temporary folder of the next step): resumed, it continues from the last
+  whole checkpoint; the header gains the columns, the older rows stay as they were with those cells blank, the
+  new row has numbers."""
   import csv
 
   run_dir = tmp_path / "older"
   shutil.copytree(full_run, run_dir)
+  partial = run_dir / "checkpoints" / "latest" / "5.orbax-checkpoint-tmp-1234"
+  shutil.copytree(run_dir / "checkpoints" / "latest" / "4", partial)
+  shutil.rmtree(partial / "default")
   rows = read_csv(run_dir / "metrics.csv")
   cut = [k for k in rows[0] if k.startswith("episode_alpha")]
   assert len(cut) == 3
@@ -162,22 +172,14 @@ def test_resume_by_a_newer_version_adds_its_columns(full_run, tmp_path):
     w.writerows(rows)
   cli("hrl_mjx.train", f"resume={run_dir}", f"total_steps={5 * STEPS_PER_ITER}")
   after = read_csv(run_dir / "metrics.csv")
-  assert list(after[0]) == kept + cut and len(after) == 5
+  assert [int(r["iteration"]) for r in after] == [1, 2, 3, 4, 5]
+  assert list(after[0]) == kept + cut
   assert [{k: r[k] for k in kept} for r in after[:4]] == [{k: r[k] for k in kept} for r in rows]
   assert all(r[k] == "" for r in after[:4] for k in cut)
   assert all(np.isfinite(float(after[4][k])) for k in ("episode_return", "alpha_mean"))
   assert all(after[4][k] != "" for k in cut)
-
-
-def test_interrupted_write_leaves_previous_checkpoint_loadable(full_run, tmp_path):
-  """What kill -9 during a save leaves behind: orbax's temporary folder of the next step."""
-  run_dir = tmp_path / "killed"
-  shutil.copytree(full_run, run_dir)
-  partial = run_dir / "checkpoints" / "latest" / "5.orbax-checkpoint-tmp-1234"
-  shutil.copytree(run_dir / "checkpoints" / "latest" / "4", partial)
-  shutil.rmtree(partial / "default")
-  cli("hrl_mjx.train", f"resume={run_dir}", f"total_steps={5 * STEPS_PER_ITER}")
-  assert [int(r["iteration"]) for r in read_csv(run_dir / "metrics.csv")] == [1, 2, 3, 4, 5]
+  steps = os.listdir(run_dir / "checkpoints" / "latest")
+  assert "5" in steps and "4" not in steps, steps  # (the killed save's folder may stay beside them)
 
 
 def test_divergence_stops_with_one_line_and_keeps_no_bad_checkpoint(tmp_path):

@@ -1,4 +1,5 @@
-"""Rendering: the physics trajectory of trainer.evaluate, the CLI's filmstrip and video, bad input, MUJOCO_GL."""
+"""Rendering: the physics trajectory of trainer.evaluate, the filmstrip and video that `python -m hrl_mjx.render`
+writes, bad input, MUJOCO_GL, and load_run's scene overrides."""
 
 import os
 
@@ -48,17 +49,55 @@ def test_load_run_starts_at_home_unless_told_otherwise(trained, tmp_path):
   assert (as_trained.near_start, as_trained.held_start) == (0.2, 0.3)
 
 
+def test_load_run_changes_the_scene_and_keeps_the_policy(trained):
+  """env_overrides reach the loaded env's model (the claw's slide joints, damping 1 -> 20); the restored
+  parameters are those the run trained."""
+  import jax
+
+  from hrl_mjx.evaluate import load_run
+
+  (plain, p_state, _), (damped, d_state, _) = load_run(trained), load_run(trained, env_overrides={"finger_damping": 20.0})
+  assert (plain.env.config.finger_damping, damped.env.config.finger_damping) == (1.0, 20.0)
+  assert np.asarray(damped.env.mjx_model.dof_damping).max() == 20.0 > np.asarray(plain.env.mjx_model.dof_damping).max()
+  for a, b in zip(*(jax.tree.leaves(s.worker_params) for s in (p_state, d_state))):
+    np.testing.assert_array_equal(a, b)
+
+
+def test_load_run_checks_env_overrides_against_the_runs_own_config(trained, tmp_path):
+  """sim_dt=0.02 fits the default ctrl_dt (0.02 s) but not a run trained at ctrl_dt=0.01: refused with one line
+  naming the key, before anything is built."""
+  import shutil
+
+  from omegaconf import OmegaConf
+
+  from hrl_mjx.cli import UsageError
+  from hrl_mjx.evaluate import load_run
+  from hrl_mjx.runs import run_configs
+
+  run = tmp_path / "fast"
+  shutil.copytree(trained, run)
+  cfg = OmegaConf.load(run / "config.yaml")
+  cfg.env.ctrl_dt = 0.01
+  OmegaConf.save(cfg, run / "config.yaml")
+  assert run_configs(trained, env_overrides={"sim_dt": 0.02})[1].sim_dt == 0.02
+  with pytest.raises(UsageError, match=r"^env: env.sim_dt=0.02 is invalid.*ctrl_dt=0.01"):
+    load_run(str(run), env_overrides={"sim_dt": 0.02})
+
+
 @pytest.fixture(scope="module")
 def rendered(trained, tmp_path_factory):
+  """What `python -m hrl_mjx.render run_dir=R ...` draws, through the function it calls (in this process, so that
+  the tests here share its traced programs; test_install runs the command itself)."""
+  from hrl_mjx.render import render
+
   out = tmp_path_factory.mktemp("render") / "out"
-  proc = cli("hrl_mjx.render", f"run_dir={trained}", f"episodes={EPISODES}", f"out={out}", f"width={W}", f"height={H}",
-             f"strip_frames={STRIP}", "fps=25")
-  return out, proc
+  drawn = render(trained, episodes=EPISODES, out=str(out), fps=25, width=W, height=H, strip_frames=STRIP)
+  return out, drawn
 
 
 def test_render_writes_a_filmstrip_row_per_episode(rendered):
-  out, proc = rendered
-  assert "filmstrip.png" in proc.stdout
+  out, drawn = rendered
+  assert drawn["filmstrip"] == str(out / "filmstrip.png") and drawn["frames"] == EPISODES * LENGTH
   strip = np.asarray(Image.open(out / "filmstrip.png").convert("RGB"))
   assert strip.shape == (EPISODES * H, STRIP * W, 3)
   tiles = strip.reshape(EPISODES, H, STRIP, W, 3).transpose(0, 2, 1, 3, 4)  # [episode, column, H, W, 3]
@@ -157,7 +196,7 @@ def test_video_falls_back_to_gif_without_ffmpeg(tmp_path, monkeypatch):
 
 
 def test_render_draws_recorded_episodes_as_it_draws_the_run(trained, rendered, tmp_path):
-  """traj=NPZ (episodes recorded elsewhere, as gpu_common.sh's save_traj writes them) gives the filmstrip that
+  """traj=NPZ (episodes recorded elsewhere, as benchmarks/gpu_setup.sh's save_traj saves them) gives the filmstrip that
   run_dir= gives for the same episodes, pixel for pixel; a file without s_alpha, or traj with run_dir, is
   refused with one line (exit 2) and writes nothing."""
   from hrl_mjx.render import trajectory

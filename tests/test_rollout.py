@@ -268,18 +268,19 @@ def test_episode_alpha_is_per_episode_across_iterations():
 
 def test_train_from_reports_each_iteration_once_under_vmap_and_trains_the_same():
   """on_iteration (a progress bar's tick) is called once per iteration, with its index, also when seeds are
-  vmapped; the states trained with it equal those trained without."""
+  vmapped; the states trained with it equal those trained without. (The config and the program without ticks are
+  those of test_benchmarks' merged exp1/exp2 run: compiled once for both.)"""
   env = CountingEnv([7.0, 0.0])
-  cfg = TrainConfig(tau=TAU, envs=2, episode_length=20, windows_per_iter=2, num_minibatches=1, total_steps=60,
-                    mode="hierarchical", worker_hidden=(8,), manager_hidden=(8,))
+  cfg = TrainConfig(tau=TAU, envs=2, episode_length=20, windows_per_iter=2, num_minibatches=1, total_steps=80,
+                    mode="hierarchical", worker_hidden=(8,), manager_hidden=(8,), manager_reward="blended")
   trainer = make_trainer(env, cfg)
-  assert cfg.num_iterations == 3
+  assert cfg.num_iterations == 4
   states = jax.vmap(trainer.init)(jax.random.split(jax.random.PRNGKey(0), 2))
   seen = []
   ticked, _ = jax.jit(jax.vmap(lambda s: trainer.train_from(s, on_iteration=lambda i: seen.append(int(i)))))(states)
   plain, _ = jax.jit(jax.vmap(trainer.train_from))(states)
   jax.block_until_ready(ticked)
   jax.effects_barrier()
-  assert sorted(seen) == [0, 1, 2]
+  assert sorted(seen) == [0, 1, 2, 3]
   same = jax.tree.map(lambda a, b: np.array_equal(np.asarray(a), np.asarray(b)), ticked, plain)
-  assert all(jax.tree.leaves(same)) and int(ticked.iteration[0]) == 3
+  assert all(jax.tree.leaves(same)) and int(ticked.iteration[0]) == 4

@@ -5,7 +5,7 @@ defaults:
   - _self_
 
 run_dir: ???              # a training run folder (holds config.yaml and checkpoints/)
-traj: null                # instead of run_dir: an .npz of recorded episodes (s_qpos, s_qvel, s_alpha [T, E, ...], as benchmarks/gpu_common.sh's save_traj writes on a GPU machine), every episode drawn here without JAX; out defaults to FILE_render/
+traj: null                # instead of run_dir: an .npz of recorded episodes (s_qpos, s_qvel, s_alpha [T, E, ...], trajectory()'s arrays, as benchmarks/gpu_setup.sh's save_traj writes them on a GPU machine), every episode drawn here without JAX; out defaults to FILE_render/
 episodes: 2               # deterministic episodes, one row each in the filmstrip, one after the other in the video
 seed: 12345               # PRNG seed of the evaluation resets (the same default as evaluate: the same episodes)
 checkpoint: latest        # latest | best

@@ -31,7 +31,7 @@ class GraspConfig:
   ls_iterations: int = 8  # at most this many line-search iterations per solver iteration
   # Damping of the claw's two slide joints, N s/m (arm_claw.xml: 1). The pad-object contact's time
   # constant is already at MuJoCo's floor of 2 timesteps, so the closing speed sets how far a pad sinks
-  # into the object on first contact: about 1 cm per face at 1, 0.4 cm at 20 (benchmarks/pad_contact.py).
+  # into the object on first contact: about 1 cm per face at 1, 0.4 cm at 20.
   finger_damping: float = 1.0
   # The matmul precision of the physics (MJX's dots: mass matrix, constraint Jacobians, the solver).
   # default: JAX's, which on an NVIDIA card since Ampere is TF32 (a 10-bit mantissa) for float32 | high |
@@ -92,8 +92,7 @@ class GraspConfig:
   # units of hand_step): moving freely costs nothing, so the worker's exploration noise is not taxed.
   wall_cost: float = 0.0
   # Beyond the paper: the observation also holds each pad's contact with the object (two 0/1 flags, as a
-  # gripper's touch sensors give). It did not help the two runs that grip and never lift
-  # (benchmarks/RESULTS.md, session 25).
+  # gripper's touch sensors give). Off by default: it does not help a worker that grips and never lifts.
   obs_contact: bool = False
 
   def __post_init__(self):

@@ -228,7 +228,7 @@ class GraspEnv(Env):
     Not a full mjx.forward: the dynamics fields (qacc, constraint forces) stay as make_data left
     them. mjx.step recomputes them all from qpos, qvel and ctrl before it integrates, so the
     trajectory is the same bit for bit, and the training iteration, whose reset held two full
-    mjx.forward calls, compiles about 15 % faster (benchmarks/PERF_NOTES.md).
+    mjx.forward calls, compiles about 15 % faster (docs/performance.md).
     """
     with self._precision():
       return mjx.collision(self.mjx_model, mjx.kinematics(self.mjx_model, data))
