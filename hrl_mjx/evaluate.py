@@ -2,7 +2,8 @@
 
 Prints reach, grasp and lift success rates and writes RUN_DIR/eval/alpha_trace.csv
 (episode,t,alpha: one row per env step), RUN_DIR/eval/alpha_mean.csv (t,alpha_mean,alpha_sd: over all the
-episodes, one row per step) and RUN_DIR/eval/summary.json. `sample=true` draws the
+episodes, one row per step) and RUN_DIR/eval/summary.json; a run that weighs its task's sub-tasks also gets
+weights_mean.csv (t, then each sub-task's weight_<name>_mean and _sd over the episodes at each step). `sample=true` draws the
 actions from the policies instead of taking their means (as training does); `checkpoint=best` evaluates
 the best checkpoint. Each kind has its own folder: eval/, eval_sampled/, eval_best/, eval_best_sampled/.
 """
@@ -60,12 +61,27 @@ def eval_folder(checkpoint: str = "latest", sample: bool = False) -> str:
   return "eval" + ("_best" if checkpoint == "best" else "") + ("_sampled" if sample else "")
 
 
-def write_eval(run_dir: str, summary: dict, alpha, folder: str = "eval") -> None:
+def weight_summary(weights, names) -> dict:
+  """Each sub-task's weight at the episodes' first and last steps, by name, from weights [T, episodes, K]."""
+  return {"weights_start": {n: float(weights[0, :, i].mean()) for i, n in enumerate(names)},
+          "weights_end": {n: float(weights[-1, :, i].mean()) for i, n in enumerate(names)}}
+
+
+def write_eval(run_dir: str, summary: dict, alpha, folder: str = "eval", weights=None, names=None) -> None:
   """RUN_DIR/<folder>/summary.json, alpha_trace.csv (episode,t,alpha) and alpha_mean.csv (t,alpha_mean,alpha_sd:
-  mean and sd over the episodes at each step) from alpha [T, episodes]."""
+  mean and sd over the episodes at each step) from alpha [T, episodes]; with weights [T, episodes, K] and the
+  sub-tasks' names, weights_mean.csv (t, weight_<name>_mean, weight_<name>_sd for each)."""
   import numpy as np
 
   out = os.path.join(run_dir, folder)
+  if weights is not None and names:
+    os.makedirs(out, exist_ok=True)
+    columns = [np.arange(weights.shape[0])]
+    for i in range(len(names)):
+      columns += [weights[..., i].mean(1), weights[..., i].std(1)]
+    header = ",".join(["t"] + [f"weight_{n}_{stat}" for n in names for stat in ("mean", "sd")])
+    np.savetxt(os.path.join(out, "weights_mean.csv"), np.stack(columns, 1), fmt=["%d"] + ["%.6f"] * (2 * len(names)),
+               delimiter=",", header=header, comments="")
   os.makedirs(out, exist_ok=True)
   steps, episodes = alpha.shape
   ep, t = np.meshgrid(np.arange(episodes), np.arange(steps), indexing="ij")
@@ -94,6 +110,8 @@ def evaluate(run_dir: str, episodes: int = 16, seed: int = 12345, checkpoint: st
   import jax.numpy as jnp
   import numpy as np
 
+  from hrl_mjx.rollout import blended_subtasks
+
   trainer, state, step = load_run(run_dir, checkpoint, near_start)
   run = jax.jit(trainer.evaluate, static_argnums=(2, 3))  # sample traced: one program for both kinds
   wb, _ = run(state, jax.random.PRNGKey(seed), episodes, False, jnp.asarray(sample))
@@ -101,7 +119,11 @@ def evaluate(run_dir: str, episodes: int = 16, seed: int = 12345, checkpoint: st
              "near_start": trainer.env.config.near_start, "held_start": trainer.env.config.held_start,
              "sampled": sample}
   summary |= summarize(jax.device_get(wb), trainer.env.enclosed_width)
-  write_eval(run_dir, summary, np.asarray(wb.alpha), eval_folder(checkpoint, sample))
+  names = blended_subtasks(trainer.env, trainer.cfg)
+  weights = np.asarray(wb.weights)
+  if names:
+    summary |= weight_summary(weights, names)
+  write_eval(run_dir, summary, np.asarray(wb.alpha), eval_folder(checkpoint, sample), weights, names)
   return summary
 
 
@@ -116,7 +138,11 @@ def main(cfg: DictConfig) -> None:
   print(f"{s['episodes']} {kind} episodes of {s['run_dir']} (step {s['step']}):")
   print(f"  reached {s['reached_rate']:.1%}  grasped {s['grasped_rate']:.1%}  lifted {s['lifted_rate']:.1%}"
         f"  success (held at the end) {s['success_rate']:.1%}")
-  print(f"  episode return {s['episode_return']:.2f}  alpha start {s['alpha_start']:.2f} end {s['alpha_end']:.2f}")
+  if len(s.get("weights_start", {})) > 2:
+    start, end = (" ".join(f"{n} {v:.2f}" for n, v in s[k].items()) for k in ("weights_start", "weights_end"))
+    print(f"  episode return {s['episode_return']:.2f}  weights at the start: {start}; at the end: {end}")
+  else:
+    print(f"  episode return {s['episode_return']:.2f}  alpha start {s['alpha_start']:.2f} end {s['alpha_end']:.2f}")
   print(f"wrote alpha_trace.csv, alpha_mean.csv and summary.json in {os.path.join(s['run_dir'], eval_folder(s['checkpoint'], s['sampled']))}")
 
 

@@ -1,5 +1,6 @@
 """Plots of run folders, one PNG each: total reward over training, alpha over training, alpha in the
-last evaluation episode and its mean over all the evaluation episodes; and a table of final figures for
+last evaluation episode and its mean over all the evaluation episodes (over K > 2 sub-tasks also each
+sub-task's weight over training and over the evaluation episodes); and a table of final figures for
 comparing settings.
 
     python -m hrl_mjx.plots RUN_DIR [RUN_DIR ...] --out DIR
@@ -301,6 +302,70 @@ def plot_alpha_eval_mean(runs: Runs, out=None, ax=None,
   return _eval_lines(runs, out, ax, title, draw)
 
 
+def weight_names(run_dir) -> list[str]:
+  """The sub-tasks whose weights a run logs (its metrics' weight_<name> columns), in their order."""
+  with open(os.path.join(run_dir, "metrics.csv")) as f:
+    header = next(csv.reader(f), [])
+  return [k[len("weight_"):] for k in header if k.startswith("weight_")]
+
+
+def plot_weights_training(runs: Runs, out=None, ax=None, title: str = "The manager's weights during training") -> Figure:
+  """Each sub-task's weight (metrics' weight_<name>: the mean over an iteration's steps) over training, one
+  line per sub-task and setting, the seeds' min/max band around it: the paper's figure 2 with K lines."""
+  fig, ax = _axes(ax, title, "training episodes", "weight")
+  drawn = 0
+  for label, members in _groups(runs).items():
+    names = weight_names(members[0])
+    metrics = [read_metrics(r) for r in members]
+    for name in names:
+      x, mean, lo, hi = seed_curve(metrics, f"weight_{name}")
+      line, = ax.plot(x, mean, label=" ".join(s for s in (label, name) if s))
+      if len(members) > 1:
+        ax.fill_between(x, lo, hi, color=line.get_color(), alpha=0.2, lw=0)
+      drawn += 1
+  if not drawn:
+    ax.text(0.5, 0.5, "no sub-task weights: flat PPO on the task reward", ha="center", va="center",
+            transform=ax.transAxes)
+  ax.set_ylim(-0.02, 1.02)
+  return _finish(fig, ax, out, legend=bool(drawn))
+
+
+def read_weights_mean(run_dir) -> tuple[np.ndarray, dict[str, tuple[np.ndarray, np.ndarray]]]:
+  """(t, {name: (mean, sd)}) of each sub-task's weight over RUN_DIR's evaluation episodes at each step
+  (eval/weights_mean.csv, written by hrl_mjx.evaluate)."""
+  with open(os.path.join(run_dir, "eval", "weights_mean.csv")) as f:
+    header = next(csv.reader(f))
+  data = np.loadtxt(os.path.join(run_dir, "eval", "weights_mean.csv"), delimiter=",", skiprows=1, ndmin=2)
+  names = [k[len("weight_"):-len("_mean")] for k in header if k.endswith("_mean")]
+  return data[:, 0].astype(int), {n: (data[:, 1 + 2 * i], data[:, 2 + 2 * i]) for i, n in enumerate(names)}
+
+
+def has_weights_mean(run_dir) -> bool:
+  return os.path.isfile(os.path.join(run_dir, "eval", "weights_mean.csv"))
+
+
+def plot_weights_eval_mean(runs: Runs, out=None, ax=None,
+                           title: str = "The weights over the evaluation episodes (mean +- sd)") -> Figure:
+  """Each sub-task's mean weight at each step of the evaluation episodes (eval/weights_mean.csv), a +- sd
+  band, one line per sub-task and run: the paper's figure 4 with K lines."""
+  fig, ax = _axes(ax, title, "env step t", "weight")
+  drawn = 0
+  for label, members in _groups(runs).items():
+    members = [r for r in members if has_weights_mean(r)]
+    for run in members:
+      seed = f"seed {_seed(run)}" if len(members) > 1 else ""
+      t, weights = read_weights_mean(run)
+      for name, (mean, sd) in weights.items():
+        line, = ax.step(t, mean, where="post", label=" ".join(s for s in (label, seed, name) if s))
+        ax.fill_between(t, np.clip(mean - sd, 0, 1), np.clip(mean + sd, 0, 1), step="post", alpha=0.15,
+                        color=line.get_color(), linewidth=0)
+        drawn += 1
+  if not drawn:
+    raise FileNotFoundError("no run has eval/weights_mean.csv: run `python -m hrl_mjx.evaluate run_dir=RUN_DIR` first")
+  ax.set_ylim(-0.02, 1.02)
+  return _finish(fig, ax, out, legend=True)
+
+
 def summary_table(runs: Runs, last_frac: float = 0.25) -> list[dict]:
   """One row per setting: seeds, final episode return (`tail_mean` over the last `last_frac` of each run's
   env steps, then mean and std over seeds), final alpha_mean and success_rate (the same window), and the
@@ -375,6 +440,12 @@ def main(argv: list[str] | None = None) -> int:
     plot_alpha_eval(groups, written[-1])
     written.append(os.path.join(out, "alpha_eval_mean.png"))
     plot_alpha_eval_mean(groups, written[-1])
+  if any(len(weight_names(r)) > 2 for r in runs):  # more than alpha and 1 - alpha: a line per sub-task
+    written.append(os.path.join(out, "weights_training.png"))
+    plot_weights_training(groups, written[-1])
+    if any(has_weights_mean(r) for r in runs):
+      written.append(os.path.join(out, "weights_eval_mean.png"))
+      plot_weights_eval_mean(groups, written[-1])
   print(format_table(summary_table(groups)))
   print("wrote " + ", ".join(written))
   return 0

@@ -150,9 +150,10 @@ class _VideoWriter:
     frames[0].save(self.path, save_all=True, append_images=frames[1:], duration=round(1000 / self.fps), loop=0)
 
 
-def frames(model, qpos, qvel=None, width: int = 320, height: int = 240, camera: str = "front"):
-  """Yield one RGB frame ([height, width, 3] uint8) per state: qpos [N, nq] (and qvel [N, nv]) of `model`,
-  a mujoco.MjModel such as GraspEnv.mj_model. Works for any states, e.g. fresh resets of a new scene."""
+def frames(model, qpos, qvel=None, width: int = 320, height: int = 240, camera: str = "front", mocap_pos=None):
+  """Yield one RGB frame ([height, width, 3] uint8) per state: qpos [N, nq] (and qvel [N, nv], and the mocap
+  bodies' positions [N, nmocap, 3], such as a task's target) of `model`, a mujoco.MjModel such as
+  GraspEnv.mj_model. Works for any states, e.g. fresh resets of a new scene."""
   import mujoco
 
   model, renderer = _renderer(model, width, height)
@@ -162,6 +163,8 @@ def frames(model, qpos, qvel=None, width: int = 320, height: int = 240, camera: 
       data.qpos[:] = qpos[i]
       if qvel is not None:
         data.qvel[:] = qvel[i]
+      if mocap_pos is not None:
+        data.mocap_pos[:] = mocap_pos[i]
       mujoco.mj_forward(model, data)
       renderer.update_scene(data, camera=-1 if camera == FREE_CAMERA else camera)
       yield renderer.render()
@@ -169,15 +172,18 @@ def frames(model, qpos, qvel=None, width: int = 320, height: int = 240, camera: 
     renderer.close()
 
 
-def trajectory(run_dir: str, episodes: int = 2, seed: int = 12345, checkpoint: str = "latest"):
-  """Deterministic episodes of the run's policy: (env, qpos [T, E, nq], qvel [T, E, nv], alpha [T, E], step)."""
+def trajectory(run_dir: str, episodes: int = 2, seed: int = 12345, checkpoint: str = "latest", with_mocap: bool = False):
+  """Deterministic episodes of the run's policy: (env, qpos [T, E, nq], qvel [T, E, nv], alpha [T, E], step), and
+  with_mocap the mocap bodies' positions too (a task's target; [T, E, nmocap, 3], None where there is none)."""
   import jax
   import numpy as np
 
   trainer, state, step = load_run(run_dir, checkpoint)
   wb, _ = jax.jit(trainer.evaluate, static_argnums=(2, 3))(state, jax.random.PRNGKey(seed), episodes, True)
   wb = jax.device_get(wb)
-  return trainer.env, np.asarray(wb.info["qpos"]), np.asarray(wb.info["qvel"]), np.asarray(wb.alpha), int(step)
+  mocap = np.asarray(wb.info["mocap_pos"]) if "mocap_pos" in wb.info else None
+  out = (trainer.env, np.asarray(wb.info["qpos"]), np.asarray(wb.info["qvel"]), np.asarray(wb.alpha), int(step))
+  return out + (mocap,) if with_mocap else out
 
 
 def render(run_dir: str, episodes: int = 2, seed: int = 12345, checkpoint: str = "latest", out: str | None = None,
@@ -197,16 +203,18 @@ def render(run_dir: str, episodes: int = 2, seed: int = 12345, checkpoint: str =
   _renderer(mujoco.MjModel.from_xml_path(SCENE), width, height)[1].close()
   from hrl_mjx.runs import pays_alpha
 
-  env, qpos, qvel, alpha, step = trajectory(run_dir, episodes, seed, checkpoint)
+  env, qpos, qvel, alpha, step, mocap = trajectory(run_dir, episodes, seed, checkpoint, with_mocap=True)
   alpha = alpha if pays_alpha(run_dir) else None
-  return write_media(env.mj_model, qpos, qvel, alpha, out, fps, width, height, camera, strip_frames) | {"step": step}
+  return write_media(env.mj_model, qpos, qvel, alpha, out, fps, width, height, camera, strip_frames,
+                     mocap) | {"step": step}
 
 
 def write_media(model, qpos, qvel, alpha, out: str, fps: float = 50, width: int = 320, height: int = 240,
-                camera: str = "front", strip_frames: int = 8) -> dict:
+                camera: str = "front", strip_frames: int = 8, mocap_pos=None) -> dict:
   """OUT/filmstrip.png (one row per episode) and OUT/episodes.mp4 (or .gif) of recorded episodes:
   qpos [T, E, nq], qvel [T, E, nv] and alpha [T, E] (None: no alpha printed), as `trajectory` returns them (or
-  as saved from a machine without a display); returns {"filmstrip", "video", "frames", "episode_length"}."""
+  as saved from a machine without a display), and mocap_pos [T, E, nmocap, 3] where the scene has a target;
+  returns {"filmstrip", "video", "frames", "episode_length"}."""
   from PIL import Image
 
   length, episodes = qpos.shape[:2]
@@ -217,7 +225,8 @@ def write_media(model, qpos, qvel, alpha, out: str, fps: float = 50, width: int 
   video = _VideoWriter(out, fps)
   try:
     for e in range(episodes):
-      for t, frame in enumerate(frames(model, qpos[:, e], qvel[:, e], width, height, camera)):
+      mocap = None if mocap_pos is None else mocap_pos[:, e]
+      for t, frame in enumerate(frames(model, qpos[:, e], qvel[:, e], width, height, camera, mocap)):
         shown = "" if alpha is None else f"alpha={alpha[t, e]:.2f}"
         video.append(annotate(frame, f"episode {e}  t={t}  {shown}".rstrip(), font))
         if t in picks:

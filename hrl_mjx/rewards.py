@@ -75,6 +75,19 @@ def alpha_to_weights(alpha: jnp.ndarray) -> jnp.ndarray:
   return jnp.stack([alpha, 1.0 - alpha], axis=-1)
 
 
+def biased_weights(weights: jnp.ndarray, t: jnp.ndarray, bias_after: int, bias: float) -> jnp.ndarray:
+  """Section 4's bias for K sub-tasks, [..., K]: from step N on, weight b moves from the earlier sub-tasks to
+  the later ones. Each cumulative weight of the first k < K sub-tasks falls by b, floored at 0:
+  F'_k = max(F_k - b, 0), F'_K = 1, and w'_k = F'_k - F'_(k-1). For K = 2 the first weight is
+  max(alpha - b, 0), exactly `biased_alpha`; the K-th weight takes what the others give up.
+  """
+  cdf = jnp.cumsum(weights[..., :-1], axis=-1)
+  shifted = jnp.maximum(cdf - bias, 0.0)
+  shifted = jnp.concatenate([shifted, jnp.ones_like(shifted[..., :1])], axis=-1)
+  moved = jnp.diff(shifted, axis=-1, prepend=jnp.zeros_like(shifted[..., :1]))
+  return jnp.where((t < bias_after)[..., None], weights, moved)
+
+
 def biased_alpha(alpha: jnp.ndarray, t: jnp.ndarray, bias_after: int, bias: float) -> jnp.ndarray:
   """Section 4: alpha' = alpha if t < N else max(alpha - b, 0).
 

@@ -43,7 +43,7 @@ class WorkerBatch:
 
   obs: jax.Array
   next_obs: jax.Array  # the obs each step reached, before any reset (for time-out bootstrapping)
-  alpha: jax.Array  # the weight used in this step's reward (after any bias)
+  weights: jax.Array  # [T, B, K] the sub-task weights of this step's reward (after any bias), in env.subtask_names' order
   action: jax.Array
   log_prob: jax.Array
   reward: jax.Array
@@ -52,6 +52,11 @@ class WorkerBatch:
   mask: jax.Array  # 1 where the env was live
   info: dict  # per-step env metrics, for logging and evaluation
 
+  @property
+  def alpha(self) -> jax.Array:
+    """The first sub-task's weight, [T, B]: eq. 17's alpha where there are two."""
+    return self.weights[..., 0]
+
 
 @struct.dataclass
 class ManagerBatch:
@@ -59,7 +64,7 @@ class ManagerBatch:
 
   obs: jax.Array
   next_obs: jax.Array
-  alpha: jax.Array  # raw Beta sample (what the log-prob is of)
+  alpha: jax.Array  # the manager's raw action (what the log-prob is of): alpha (K = 2), weights [K] or an index
   log_prob: jax.Array
   reward: jax.Array  # manager reward summed over the window's live steps
   termination: jax.Array
@@ -73,8 +78,18 @@ def tree_where(cond: jax.Array, x: Any, y: Any) -> Any:
   return jax.tree.map(sel, x, y)
 
 
-def worker_input(cfg: TrainConfig, obs_norm: jax.Array, alpha: jax.Array) -> jax.Array:
-  return jnp.concatenate([obs_norm, alpha[..., None]], axis=-1) if cfg.sees_alpha else obs_norm
+def worker_input(cfg: TrainConfig, obs_norm: jax.Array, weights: jax.Array) -> jax.Array:
+  """The worker's input: the observation and what it is trained on, alpha (`weights` [...] or the two weights
+  [..., 2], of which alpha is the first) or, over K > 2 sub-tasks, all K weights."""
+  if not cfg.sees_alpha:
+    return obs_norm
+  w = weights[..., None] if weights.ndim < obs_norm.ndim else weights
+  return jnp.concatenate([obs_norm, w[..., :1] if w.shape[-1] == 2 else w], axis=-1)
+
+
+def input_weights(k: int) -> int:
+  """How many weights the worker sees over k sub-tasks: alpha alone for two, else all k."""
+  return 1 if k == 2 else k
 
 
 def normalize(cfg: TrainConfig, normalizer, obs):
@@ -96,31 +111,43 @@ def _pick(deterministic, mode: Callable, sample: Callable):
   return jnp.where(deterministic, mode(), sample())
 
 
-def step_alpha(cfg: TrainConfig, alpha_window: jax.Array, t: jax.Array) -> jax.Array:
-  """The worker's alpha at step t of its episode: the manager's (hierarchical), else flat mode's fixed or
-  scheduled one."""
+def step_weights(cfg: TrainConfig, window: jax.Array, t: jax.Array) -> jax.Array:
+  """The worker's sub-task weights at step t of its episode, [B, K]: the manager's (hierarchical), else flat
+  mode's fixed or scheduled ones. For K = 2 these are (alpha, 1 - alpha) with alpha = flat_alpha, or falling
+  from 1 to 0 over the episode; for K > 2 equal weights, or a schedule that hands the weight on from each
+  sub-task to the next (one-hot at K evenly spaced steps, linear in between)."""
   if cfg.hierarchical:
-    return alpha_window
+    return window
+  k = window.shape[-1]
+  progress = t.astype(jnp.float32) / cfg.episode_length
+  if k == 2:
+    alpha = 1.0 - progress if cfg.flat_alpha_schedule == "linear" else jnp.full(t.shape, cfg.flat_alpha)
+    return rewards.alpha_to_weights(alpha)
   if cfg.flat_alpha_schedule == "linear":
-    return 1.0 - t.astype(jnp.float32) / cfg.episode_length
-  return jnp.full(t.shape, cfg.flat_alpha)
+    return jnp.maximum(1.0 - jnp.abs(progress[..., None] * (k - 1) - jnp.arange(k)), 0.0)
+  return jnp.full(t.shape + (k,), 1.0 / k)
 
 
-def manager_act(manager: Level, cfg: TrainConfig, params, normalizer, obs, t, key, deterministic, bias):
-  """The manager's decision at a window start: (alpha_raw, its log-prob, alpha after the bias of section 4).
-  bias: (b, N)."""
+def manager_act(manager: Level, cfg: TrainConfig, params, normalizer, obs, t, key, deterministic, bias, k: int = 2):
+  """The manager's decision at a window start over k sub-tasks: (its raw action, the action's log-prob, the
+  weights [B, k] after the bias of section 4). The raw action is alpha for k = 2 (weights (alpha, 1 - alpha)),
+  the weights themselves (Dirichlet) or a sub-task's index (categorical) for k > 2. bias: (b, N)."""
   dist = manager.dist(params, normalize(cfg, normalizer, obs))
-  alpha_raw = _pick(deterministic, lambda: manager.mode(dist), lambda: manager.sample(key, dist))
-  log_prob = manager.log_prob(alpha_raw, dist)
-  alpha = rewards.biased_alpha(alpha_raw, t, bias[1], bias[0])  # b = 0: alpha itself
-  return alpha_raw, log_prob, alpha
+  raw = _pick(deterministic, lambda: manager.mode(dist), lambda: manager.sample(key, dist))
+  log_prob = manager.log_prob(raw, dist)
+  if k == 2:
+    weights = rewards.alpha_to_weights(rewards.biased_alpha(raw, t, bias[1], bias[0]))  # b = 0: alpha itself
+  else:
+    chosen = jax.nn.one_hot(raw, k) if jnp.issubdtype(raw.dtype, jnp.integer) else raw
+    weights = rewards.biased_weights(chosen, t, bias[1], bias[0])
+  return raw, log_prob, weights
 
 
-def worker_act(worker: Level, cfg: TrainConfig, params, normalizer, obs, alpha, key, deterministic):
-  """The worker's action for raw observations `obs` and the step's alpha: (action, log-prob)."""
+def worker_act(worker: Level, cfg: TrainConfig, params, normalizer, obs, weights, key, deterministic):
+  """The worker's action for raw observations `obs` and the step's sub-task weights: (action, log-prob)."""
   # Frozen skills normalise the observation with their own statistics.
   x = obs if cfg.frozen_skills else normalize(cfg, normalizer, obs)
-  dist = worker.dist(params, worker_input(cfg, x, alpha))
+  dist = worker.dist(params, worker_input(cfg, x, weights))
   action = _pick(deterministic, lambda: worker.mode(dist), lambda: worker.sample(key, dist))
   return action, worker.log_prob(action, dist)
 
@@ -130,22 +157,39 @@ def uses_subtasks(cfg: TrainConfig) -> bool:
   return cfg.worker_reward == "blended" or cfg.manager_reward == "blended"
 
 
-def blended_subtasks(env: Env, cfg: TrainConfig) -> tuple[str, str] | None:
-  """The two sub-tasks that eq. 17 blends, by name (alpha weighs the first): `env.subtask_names`. None
-  where the run reads no sub-task reward; ValueError where the env names other than two."""
+def blended_subtasks(env: Env, cfg: TrainConfig) -> tuple[str, ...] | None:
+  """The sub-tasks that eq. 17 blends, by name, in the order the weights take them (for two, alpha weighs the
+  first): `env.subtask_names`. None where the run reads no sub-task reward; ValueError where the env names
+  fewer than two."""
   if not uses_subtasks(cfg):
     return None
   names = tuple(getattr(env, "subtask_names", ()))
-  if len(names) != 2:
+  if len(names) < 2:
     raise ValueError(f"the env {type(env).__name__} names {len(names)} sub-tasks ({', '.join(names) or 'none'} in "
-                     "env.subtask_names): a blended reward needs two (train it with mode=flat flat_reward=task)")
+                     "env.subtask_names): a blended reward needs two or more (train it with mode=flat flat_reward=task)")
   return names
+
+
+def num_subtasks(env: Env, cfg: TrainConfig) -> int:
+  """K, the number of weights the manager outputs: the env's sub-tasks where the run blends them, else 2."""
+  names = blended_subtasks(env, cfg)
+  if names is None and cfg.hierarchical:
+    names = tuple(getattr(env, "subtask_names", ()))
+  return max(len(names or ()), 2)
+
+
+def blend(names: tuple[str, ...], weights: jax.Array, subtask_rewards: dict) -> jax.Array:
+  """Eq. 17 over the named sub-tasks: alpha r_1 + (1 - alpha) r_2 for two, the dot product w . r for more."""
+  if len(names) == 2:
+    return rewards.blend_rewards(weights[..., 0], subtask_rewards[names[0]], subtask_rewards[names[1]])
+  return rewards.blend_subtasks(weights, jnp.stack([subtask_rewards[n] for n in names], axis=-1))
 
 
 def make_rollout(env: Env, cfg: TrainConfig, worker: Level, manager: Level | None):
   """rollout(worker_params, manager_params, normalizer, runner, key, deterministic, windows, ...)."""
   num_envs = cfg.envs
-  pair = blended_subtasks(env, cfg)
+  names = blended_subtasks(env, cfg)
+  k = num_subtasks(env, cfg)
 
   def reset_ended(runner: Runner, key) -> Runner:
     def reset(r: Runner) -> Runner:
@@ -168,15 +212,15 @@ def make_rollout(env: Env, cfg: TrainConfig, worker: Level, manager: Level | Non
     alpha_bias, bias_after = (cfg.alpha_bias, cfg.bias_after) if bias is None else bias
 
     def worker_step(carry, key):
-      r, alpha_window = carry
+      r, window_weights = carry
       state, active = r.env_state, ~r.ended
-      alpha = step_alpha(cfg, alpha_window, r.t)
-      action, log_prob = worker_act(worker, cfg, worker_params, normalizer, state.obs, alpha, key, deterministic)
+      weights = step_weights(cfg, window_weights, r.t)
+      alpha = weights[..., 0]
+      action, log_prob = worker_act(worker, cfg, worker_params, normalizer, state.obs, weights, key, deterministic)
       nstate = tree_where(active, jax.vmap(env.step)(state, action), state)
       r_task = nstate.reward
-      if pair is not None:
-        sub = nstate.info["subtask_rewards"]
-        r_blend = rewards.blend_rewards(alpha, sub[pair[0]], sub[pair[1]])
+      if names is not None:
+        r_blend = blend(names, weights, nstate.info["subtask_rewards"])
       else:
         r_blend = jnp.zeros_like(r_task)
       live = active.astype(jnp.float32)
@@ -196,26 +240,29 @@ def make_rollout(env: Env, cfg: TrainConfig, worker: Level, manager: Level | Non
                "ep_alpha_mean": r.ep_alpha_sum / jnp.maximum(t, 1), "ep_alpha_start": r.ep_alpha_start}
       if record_physics:
         info |= {"qpos": nstate.pipeline_state.qpos, "qvel": nstate.pipeline_state.qvel}
+        if nstate.pipeline_state.mocap_pos.shape[-2]:  # a target or other mocap body: drawn where it was
+          info["mocap_pos"] = nstate.pipeline_state.mocap_pos
       batch = WorkerBatch(
-          obs=state.obs, next_obs=nstate.obs, alpha=alpha, action=action, log_prob=log_prob,
+          obs=state.obs, next_obs=nstate.obs, weights=weights, action=action, log_prob=log_prob,
           reward=live * (r_blend if cfg.worker_reward == "blended" else r_task),
           termination=termination.astype(jnp.float32), done=(done | ~active).astype(jnp.float32),
           mask=live, info=info)
       manager_reward = r_blend if cfg.manager_reward == "blended" else r_task
-      return (r, alpha_window), (batch, manager_reward * live)
+      return (r, window_weights), (batch, manager_reward * live)
 
     def window(r: Runner, key):
       k_reset, k_manager, k_steps = jax.random.split(key, 3)
       r = reset_ended(r, k_reset)
       obs = r.env_state.obs
       if cfg.hierarchical:
-        alpha_raw, log_prob, alpha = manager_act(manager, cfg, manager_params, normalizer, obs, r.t, k_manager,
-                                                 deterministic, (alpha_bias, bias_after))
+        raw, log_prob, weights = manager_act(manager, cfg, manager_params, normalizer, obs, r.t, k_manager,
+                                             deterministic, (alpha_bias, bias_after), k)
       else:
-        alpha_raw = log_prob = alpha = jnp.zeros(num_envs)
-      (r, _), (wb, m_rewards) = jax.lax.scan(worker_step, (r, alpha), jax.random.split(k_steps, cfg.tau))
+        raw = log_prob = jnp.zeros(num_envs)
+        weights = jnp.zeros((num_envs, k))
+      (r, _), (wb, m_rewards) = jax.lax.scan(worker_step, (r, weights), jax.random.split(k_steps, cfg.tau))
       term = jnp.any(wb.termination > 0, axis=0).astype(jnp.float32)
-      mb = ManagerBatch(obs=obs, next_obs=r.env_state.obs, alpha=alpha_raw, log_prob=log_prob,
+      mb = ManagerBatch(obs=obs, next_obs=r.env_state.obs, alpha=raw, log_prob=log_prob,
                         reward=m_rewards.sum(0), termination=term, done=r.ended.astype(jnp.float32))
       return r, (wb, mb)
 

@@ -33,7 +33,7 @@ def switch_worker(reacher: Skill, gripper: Skill) -> Level:
 
   def act(skill: Skill, p, obs):
     alpha = jnp.full(obs.shape[:-1], skill.cfg.flat_alpha)
-    x = worker_input(skill.cfg, normalize(skill.cfg, p["normalizer"], obs), alpha)
+    x = worker_input(skill.cfg, normalize(skill.cfg, p["normalizer"], obs), alpha)  # a skill is a two-sub-task flat run
     return skill.level.mode(skill.level.dist(p["params"], x))
 
   def dist(params, x):

@@ -23,8 +23,8 @@ from flax import struct
 from hrl_mjx import distributed, tasks
 from hrl_mjx.agents import networks, ppo
 from hrl_mjx.config import TrainConfig
-from hrl_mjx.rollout import (EPISODE_FLAGS, ManagerBatch, Runner, WorkerBatch, init_runner, make_rollout, manager_act,
-                             normalize, step_alpha, worker_act, worker_input)
+from hrl_mjx.rollout import (EPISODE_FLAGS, ManagerBatch, Runner, WorkerBatch, blended_subtasks, init_runner, input_weights,
+                             make_rollout, manager_act, normalize, num_subtasks, step_weights, worker_act, worker_input)
 
 
 @struct.dataclass
@@ -128,8 +128,9 @@ def _stats_terms(prefix, terms: ppo.LossTerms) -> dict:
   return {f"{prefix}_{k}": v for k, v in terms._asdict().items()}
 
 
-def episode_metrics(wb: WorkerBatch) -> dict:
-  """Means over the episodes that finished in this batch (NaN where none did)."""
+def episode_metrics(wb: WorkerBatch, names: tuple[str, ...] | None = None) -> dict:
+  """Means over the episodes that finished in this batch (NaN where none did); `names`: the sub-tasks the
+  weights are of (env.subtask_names), whose weights are then logged as weight_<name>."""
   done = wb.info["episode_done"].astype(jnp.float32)
   count = done.sum()
 
@@ -150,6 +151,8 @@ def episode_metrics(wb: WorkerBatch) -> dict:
     out["hand_object_dist"] = ppo.masked_mean(wb.info["hand_object_dist"], wb.mask)
   # Each sub-task's reward by name, the mean over the iteration's live steps (whatever the worker was paid).
   out |= {f"subtask_{k}": ppo.masked_mean(v, wb.mask) for k, v in wb.info.get("subtask_rewards", {}).items()}
+  # Each sub-task's weight by name, the mean over the iteration's live steps.
+  out |= {f"weight_{k}": ppo.masked_mean(wb.weights[..., i], wb.mask) for i, k in enumerate(names or ())}
   return out
 
 
@@ -161,13 +164,15 @@ def make_trainer(env: Env, cfg: TrainConfig, shard_minibatches: Callable | None 
   hrl_mjx.skills); required where cfg.frozen_skills, refused elsewhere. None: a fresh worker network.
   """
   obs_size = env.observation_size
+  names = blended_subtasks(env, cfg)
+  k = num_subtasks(env, cfg)
   if cfg.frozen_skills != (worker is not None):
     raise ValueError("make_trainer: a frozen worker goes with reacher_run and gripper_run set, and only then "
                      f"(frozen_skills={cfg.frozen_skills}, worker given: {worker is not None})")
   if worker is None:
-    worker = networks.make_worker(obs_size + int(cfg.sees_alpha), env.action_size, cfg.worker_hidden, cfg.init_log_std,
+    worker = networks.make_worker(obs_size + cfg.sees_alpha * input_weights(k), env.action_size, cfg.worker_hidden, cfg.init_log_std,
                                   cfg.worker_mean, cfg.log_std_min)
-  manager = networks.make_manager(obs_size, cfg.manager_hidden, cfg.manager_action) if cfg.hierarchical else None
+  manager = networks.make_manager(obs_size, cfg.manager_hidden, cfg.manager_action, k) if cfg.hierarchical else None
   worker_tx = _optimizer(cfg, cfg.lr)
   manager_tx = _optimizer(cfg, cfg.manager_lr)
   rollout = make_rollout(env, cfg, worker, manager)
@@ -197,7 +202,7 @@ def make_trainer(env: Env, cfg: TrainConfig, shard_minibatches: Callable | None 
     runner, wb, mb = rollout(ts.worker_params, ts.manager_params, ts.normalizer, ts.runner, k_roll,
                              bias=(ts.alpha_bias, ts.bias_after))
     normalizer = ts.normalizer
-    metrics = episode_metrics(wb)
+    metrics = episode_metrics(wb, names)
     if cfg.normalize_obs:
       # The largest |normalised observation| the policies saw in this rollout, before any obs_clip.
       seen = jnp.abs(running_statistics.normalize(wb.obs, normalizer)) * wb.mask[..., None]
@@ -207,8 +212,8 @@ def make_trainer(env: Env, cfg: TrainConfig, shard_minibatches: Callable | None 
     wp, wo = ts.worker_params, ts.worker_opt
     if not cfg.frozen_skills:
       w_batch = _level_batch(
-          worker, wp, worker_input(cfg, norm(wb.obs), wb.alpha),
-          worker_input(cfg, norm(wb.next_obs), wb.alpha), wb.action, wb.log_prob, wb.reward,
+          worker, wp, worker_input(cfg, norm(wb.obs), wb.weights),
+          worker_input(cfg, norm(wb.next_obs), wb.weights), wb.action, wb.log_prob, wb.reward,
           wb.termination, wb.done, wb.mask, cfg.gamma, cfg)
       wp, wo, w_terms = _ppo_update(worker, worker_tx, cfg, cfg.ent_coef, wp, wo, w_batch, k_w, shard_minibatches)
       metrics |= _stats_terms("worker", w_terms)
@@ -300,10 +305,16 @@ def policy_params(state: TrainState) -> PolicyParams:
 
 @struct.dataclass
 class PolicyCarry:
-  """What the hierarchical policy remembers between steps, [B] each: the window's alpha, steps since reset."""
+  """What the hierarchical policy remembers between steps: the window's sub-task weights [B, K], steps since
+  reset [B]."""
 
-  alpha: jax.Array
+  weights: jax.Array
   t: jax.Array
+
+  @property
+  def alpha(self) -> jax.Array:
+    """The first sub-task's weight [B]: eq. 17's alpha where there are two."""
+    return self.weights[..., 0]
 
 
 def policy_factory(trainer: Trainer) -> Callable:
@@ -314,21 +325,22 @@ def policy_factory(trainer: Trainer) -> Callable:
   of an episode (flat runs: the config's fixed or scheduled alpha), the worker acts every step.
   """
   cfg, worker, manager = trainer.cfg, trainer.worker, trainer.manager
+  k = num_subtasks(trainer.env, cfg)
 
   def make_policy(params, deterministic: bool = True):
     def policy(obs, key, carry: PolicyCarry | None = None):
       batch = obs.shape[:-1]
       if carry is None:
-        carry = PolicyCarry(jnp.zeros(batch), jnp.zeros(batch, jnp.int32))
+        carry = PolicyCarry(jnp.zeros(batch + (k,)), jnp.zeros(batch, jnp.int32))
       k_manager, k_worker = jax.random.split(key)
-      alpha = carry.alpha
+      weights = carry.weights
       if manager is not None:
         _, _, decided = manager_act(manager, cfg, params.manager_params, params.normalizer, obs, carry.t, k_manager,
-                                    deterministic, (params.alpha_bias, params.bias_after))
-        alpha = jnp.where(carry.t % cfg.tau == 0, decided, alpha)
-      alpha = step_alpha(cfg, alpha, carry.t)
-      action, _ = worker_act(worker, cfg, params.worker_params, params.normalizer, obs, alpha, k_worker, deterministic)
-      return action, PolicyCarry(alpha, carry.t + 1)
+                                    deterministic, (params.alpha_bias, params.bias_after), k)
+        weights = jnp.where((carry.t % cfg.tau == 0)[..., None], decided, weights)
+      weights = step_weights(cfg, weights, carry.t)
+      action, _ = worker_act(worker, cfg, params.worker_params, params.normalizer, obs, weights, k_worker, deterministic)
+      return action, PolicyCarry(weights, carry.t + 1)
     return policy
   return make_policy
 

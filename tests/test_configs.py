@@ -58,6 +58,8 @@ def test_experiment_presets_override_the_defaults(option):
   preset = OmegaConf.load(os.path.join(CONFIG_DIR, "experiment", f"{option}.yaml"))
   cfg = OmegaConf.to_container(compose([f"experiment={option}"]))  # unresolved: ${hrl_required:...} stays
   for key, value in OmegaConf.to_container(preset).items():
+    if key == "defaults":  # the preset's own defaults list (a task's env group): not a key of the config
+      continue
     if isinstance(value, dict):
       for sub, v in value.items():
         assert cfg[key][sub] == v, f"{option}: {key}.{sub}"

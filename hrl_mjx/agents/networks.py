@@ -3,7 +3,8 @@
 Worker: a Gaussian over raw actions with a state-independent log std (CleanRL's continuous PPO);
 the env clips actions to [-1, 1]; its mean optionally bounded to [-1, 1] by a tanh. Manager: a Beta distribution over alpha in (0, 1), a proper
 bounded distribution with an exact log-probability; or, for a hard choice between the two sub-tasks
-(Klimek et al.), a Bernoulli over alpha in {0, 1}. Each level has its own actor and critic.
+(Klimek et al.), a Bernoulli over alpha in {0, 1}. Over K > 2 sub-tasks the manager's action is a point of
+the K-simplex (Dirichlet) or one sub-task's index (categorical). Each level has its own actor and critic.
 """
 
 from __future__ import annotations
@@ -70,6 +71,28 @@ class BetaActor(nn.Module):
     return conc[..., 0], conc[..., 1]
 
 
+class DirichletActor(nn.Module):
+  """Concentrations c_k = 1 + softplus(net(obs)_k) > 1, [..., K]: a unimodal Dirichlet over the K-simplex."""
+
+  hidden: Sequence[int]
+  k: int
+
+  @nn.compact
+  def __call__(self, obs):
+    return 1.0 + jax.nn.softplus(MLP(self.hidden, self.k, head_scale=0.01)(obs))
+
+
+class CategoricalActor(nn.Module):
+  """K logits: a hard choice of one sub-task (Klimek et al. over K skills)."""
+
+  hidden: Sequence[int]
+  k: int
+
+  @nn.compact
+  def __call__(self, obs):
+    return MLP(self.hidden, self.k, head_scale=0.01)(obs)
+
+
 class BernoulliActor(nn.Module):
   """The logit of P(alpha = 1): a hard choice of the reacher (1) or the gripper (0)."""
 
@@ -119,6 +142,40 @@ def beta_entropy(a, b):
 
 def beta_mean(a, b):
   return a / (a + b)
+
+
+def dirichlet_sample(key, c):
+  w = jnp.clip(jax.random.dirichlet(key, c), ALPHA_EPS, 1.0)
+  return w / jnp.sum(w, axis=-1, keepdims=True)
+
+
+def dirichlet_log_prob(w, c):
+  w = jnp.clip(w, ALPHA_EPS, 1.0)
+  return (jnp.sum((c - 1) * jnp.log(w), axis=-1) + special.gammaln(jnp.sum(c, axis=-1))
+          - jnp.sum(special.gammaln(c), axis=-1))
+
+
+def dirichlet_entropy(c):
+  c0, k = jnp.sum(c, axis=-1), c.shape[-1]
+  log_b = jnp.sum(special.gammaln(c), axis=-1) - special.gammaln(c0)
+  return log_b + (c0 - k) * special.digamma(c0) - jnp.sum((c - 1) * special.digamma(c), axis=-1)
+
+
+def dirichlet_mean(c):
+  return c / jnp.sum(c, axis=-1, keepdims=True)
+
+
+def categorical_sample(key, logits):
+  return jax.random.categorical(key, logits).astype(jnp.int32)
+
+
+def categorical_log_prob(x, logits):
+  return jnp.take_along_axis(jax.nn.log_softmax(logits), x[..., None].astype(jnp.int32), axis=-1)[..., 0]
+
+
+def categorical_entropy(logits):
+  logp = jax.nn.log_softmax(logits)
+  return -jnp.sum(jnp.exp(logp) * logp, axis=-1)
 
 
 def bernoulli_sample(key, logit):
@@ -173,8 +230,24 @@ def make_worker(obs_size: int, action_size: int, hidden: Sequence[int], init_log
       entropy=lambda d: gaussian_entropy(d[1]))
 
 
-def make_manager(obs_size: int, hidden: Sequence[int], action: str = "beta") -> Level:
-  """action: beta (alpha in (0, 1), the paper) | choice (alpha in {0, 1}, a hard pick)."""
+def make_manager(obs_size: int, hidden: Sequence[int], action: str = "beta", k: int = 2) -> Level:
+  """action: beta (alpha in (0, 1), the paper) | choice (alpha in {0, 1}, a hard pick), for k = 2 sub-tasks.
+  For k > 2 the same choices over the K-simplex: a Dirichlet over the weights (whose first weight, for
+  k = 2, has exactly the Beta law of alpha), or a categorical over the K sub-tasks (its action an index)."""
+  if k > 2 and action == "choice":
+    return _level(
+        CategoricalActor(tuple(hidden), k), Critic(tuple(hidden)), obs_size,
+        sample=categorical_sample,
+        mode=lambda logits: jnp.argmax(logits, axis=-1).astype(jnp.int32),
+        log_prob=categorical_log_prob,
+        entropy=categorical_entropy)
+  if k > 2:
+    return _level(
+        DirichletActor(tuple(hidden), k), Critic(tuple(hidden)), obs_size,
+        sample=dirichlet_sample,
+        mode=dirichlet_mean,
+        log_prob=dirichlet_log_prob,
+        entropy=dirichlet_entropy)
   if action == "choice":
     return _level(
         BernoulliActor(tuple(hidden)), Critic(tuple(hidden)), obs_size,

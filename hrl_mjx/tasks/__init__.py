@@ -97,9 +97,10 @@ def load(name: str, config: Any = None, **overrides) -> Any:
 
 
 def _register_builtin() -> None:
-  from hrl_mjx.tasks import grasp
+  from hrl_mjx.tasks import grasp, pick_place
 
   register("grasp", grasp.make_env, grasp.default_config(), scene=grasp.SCENE)
+  register("pick_place", pick_place.make_env, pick_place.default_config(), scene=pick_place.SCENE)
 
 
 _register_builtin()

@@ -77,6 +77,7 @@ class GraspEnv(Env):
     spec.option.ls_iterations = self.config.ls_iterations
     for finger in ("finger1", "finger2"):
       spec.joint(finger).damping[0] = self.config.finger_damping
+    self._edit_scene(spec)
     self.mj_model = spec.compile()
     self.mjx_model = mjx.put_model(self.mj_model)
     m = self.mj_model
@@ -181,7 +182,8 @@ class GraspEnv(Env):
     yaw = jnp.arctan2(obj_xy[1], obj_xy[0]) + cfg.object_yaw_noise * jax.random.uniform(k_yaw, minval=-1, maxval=1)
     obj_q = jnp.concatenate([obj_xy, obj_z[None], _yaw_quat(yaw)])
     qpos = qpos.at[self._obj_qadr : self._obj_qadr + 7].set(obj_q)
-    data = self._placed(data.replace(qpos=qpos, ctrl=robot_q))
+    data = self._start_extras(data.replace(qpos=qpos, ctrl=robot_q), jax.random.fold_in(k_yaw, 3), obj_q[:3])
+    data = self._placed(data)
     info = {"rng": rng}
     if self._cartesian:
       info["hand_target"] = data.site_xpos[self._hand]
@@ -219,6 +221,15 @@ class GraspEnv(Env):
     metrics = state.metrics | metrics | {"physics_nan": nan}  # keep keys that wrappers added
     return state.replace(pipeline_state=data, obs=obs, reward=reward * finite,
                          done=jnp.maximum(state.done, nan), metrics=metrics, info=info)
+
+  # --- what a task built on this scene changes --------------------------------------------------
+
+  def _edit_scene(self, spec: mujoco.MjSpec) -> None:
+    """Change the scene before it compiles (a subclass adds bodies or sites). The grasp task: nothing."""
+
+  def _start_extras(self, data: mjx.Data, rng: jax.Array, obj_pos: jax.Array) -> mjx.Data:
+    """Set what else an episode starts with (a subclass draws a goal), given where the object starts."""
+    return data
 
   # --- helpers ------------------------------------------------------------------------------
 
