@@ -303,10 +303,15 @@ def plot_alpha_eval_mean(runs: Runs, out=None, ax=None,
 
 
 def weight_names(run_dir) -> list[str]:
-  """The sub-tasks whose weights a run logs (its metrics' weight_<name> columns), in their order."""
+  """The sub-tasks whose weights a run logs (its metrics' weight_<name> columns): in the task's order where an
+  evaluation wrote it (eval/weights_mean.csv), else in the metrics' (alphabetical)."""
   with open(os.path.join(run_dir, "metrics.csv")) as f:
-    header = next(csv.reader(f), [])
-  return [k[len("weight_"):] for k in header if k.startswith("weight_")]
+    logged = [k[len("weight_"):] for k in next(csv.reader(f), []) if k.startswith("weight_")]
+  if has_weights_mean(run_dir):
+    ordered = list(read_weights_mean(run_dir)[1])
+    if sorted(ordered) == sorted(logged):
+      return ordered
+  return logged
 
 
 def plot_weights_training(runs: Runs, out=None, ax=None, title: str = "The manager's weights during training") -> Figure:
