@@ -173,8 +173,9 @@ def frames(model, qpos, qvel=None, width: int = 320, height: int = 240, camera: 
 
 
 def trajectory(run_dir: str, episodes: int = 2, seed: int = 12345, checkpoint: str = "latest", with_mocap: bool = False):
-  """Deterministic episodes of the run's policy: (env, qpos [T, E, nq], qvel [T, E, nv], alpha [T, E], step), and
-  with_mocap the mocap bodies' positions too (a task's target; [T, E, nmocap, 3], None where there is none)."""
+  """Deterministic episodes of the run's policy: (env, qpos [T, E, nq], qvel [T, E, nv], alpha [T, E], step). With
+  with_mocap, also the mocap bodies' positions (a task's target; [T, E, nmocap, 3], None where there is none), and
+  over K > 2 sub-tasks the weights [T, E, K] in alpha's place."""
   import jax
   import numpy as np
 
@@ -182,7 +183,9 @@ def trajectory(run_dir: str, episodes: int = 2, seed: int = 12345, checkpoint: s
   wb, _ = jax.jit(trainer.evaluate, static_argnums=(2, 3))(state, jax.random.PRNGKey(seed), episodes, True)
   wb = jax.device_get(wb)
   mocap = np.asarray(wb.info["mocap_pos"]) if "mocap_pos" in wb.info else None
-  out = (trainer.env, np.asarray(wb.info["qpos"]), np.asarray(wb.info["qvel"]), np.asarray(wb.alpha), int(step))
+  weights = np.asarray(wb.weights)
+  alpha = weights if with_mocap and weights.shape[-1] > 2 else np.asarray(wb.alpha)
+  out = (trainer.env, np.asarray(wb.info["qpos"]), np.asarray(wb.info["qvel"]), alpha, int(step))
   return out + (mocap,) if with_mocap else out
 
 
@@ -213,8 +216,9 @@ def write_media(model, qpos, qvel, alpha, out: str, fps: float = 50, width: int 
                 camera: str = "front", strip_frames: int = 8, mocap_pos=None) -> dict:
   """OUT/filmstrip.png (one row per episode) and OUT/episodes.mp4 (or .gif) of recorded episodes:
   qpos [T, E, nq], qvel [T, E, nv] and alpha [T, E] (None: no alpha printed), as `trajectory` returns them (or
-  as saved from a machine without a display), and mocap_pos [T, E, nmocap, 3] where the scene has a target;
-  returns {"filmstrip", "video", "frames", "episode_length"}."""
+  as saved from a machine without a display; over K > 2 sub-tasks the weights [T, E, K] in alpha's place, printed
+  as w=w1/w2/...), and mocap_pos [T, E, nmocap, 3] where the scene has a target; returns {"filmstrip", "video",
+  "frames", "episode_length"}."""
   from PIL import Image
 
   length, episodes = qpos.shape[:2]
@@ -227,7 +231,12 @@ def write_media(model, qpos, qvel, alpha, out: str, fps: float = 50, width: int 
     for e in range(episodes):
       mocap = None if mocap_pos is None else mocap_pos[:, e]
       for t, frame in enumerate(frames(model, qpos[:, e], qvel[:, e], width, height, camera, mocap)):
-        shown = "" if alpha is None else f"alpha={alpha[t, e]:.2f}"
+        if alpha is None:
+          shown = ""
+        elif alpha.ndim == 3:
+          shown = "w=" + "/".join(f"{w:.2f}" for w in alpha[t, e])
+        else:
+          shown = f"alpha={alpha[t, e]:.2f}"
         video.append(annotate(frame, f"episode {e}  t={t}  {shown}".rstrip(), font))
         if t in picks:
           strip.paste(Image.fromarray(annotate(frame, f"t={t} {shown}".rstrip(), font)),
