@@ -26,8 +26,8 @@ CONFIG_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "configs")
 DEFAULT_TASK = "grasp"
 # TrainConfig's fields at the top level of the config; the rest (but episode_length, the task's) under algo.
 TRAIN_KEYS = ("tau", "envs", "total_steps", "seed", "mode", "alpha_bias", "bias_after", "lr", "manager_lr",
-              "manager_reward", "manager_action", "reacher_run", "gripper_run", "worker_sees_alpha", "flat_reward",
-              "flat_alpha", "flat_alpha_schedule", "log_every", "checkpoint_every")
+              "manager_reward", "manager_action", "reacher_run", "gripper_run", "skill_runs", "worker_sees_alpha",
+              "flat_reward", "flat_alpha", "flat_alpha_schedule", "flat_subtask", "log_every", "checkpoint_every")
 ALGO_KEYS = tuple(f.name for f in dataclasses.fields(TrainConfig) if f.name not in TRAIN_KEYS + ("episode_length",))
 RUN_KEYS = ("task", "run_dir", "resume", "overwrite", "logger", "wandb_project")
 LOGGERS = ("tensorboard", "wandb")

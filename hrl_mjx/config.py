@@ -77,10 +77,14 @@ class TrainConfig:
   # (reacher_run) and 0 (gripper_run). The worker is then not trained; only the manager learns.
   reacher_run: str | None = None
   gripper_run: str | None = None
+  # The same over K sub-tasks: one flat run per sub-task, in the task's order (env.subtask_names), each trained on
+  # its own sub-task's reward alone (mode=flat flat_reward=blended flat_subtask=NAME); the manager picks one.
+  skill_runs: tuple[str, ...] | None = None
   worker_sees_alpha: bool = True  # append the current alpha to the worker's observation
   flat_reward: str = "task"  # flat mode: task (env reward) | blended (fixed or scheduled alpha)
   flat_alpha: float = 0.5  # flat mode, blended, constant schedule
   flat_alpha_schedule: str = "constant"  # constant | linear (alpha from 1 at t=0 to 0 at the end)
+  flat_subtask: str | None = None  # flat mode, blended: train on this sub-task's reward alone (a skill of skill_runs)
   episode_length: int = 500
   log_every: int = 1  # iterations between metrics rows
   checkpoint_every: int = 10  # iterations between checkpoints
@@ -92,8 +96,8 @@ class TrainConfig:
     if unknown:
       raise ConfigError(f"unknown key {unknown[0]!r}: allowed keys are {', '.join(sorted(known))}")
     values = dict(values)
-    for key in ("worker_hidden", "manager_hidden"):
-      if key in values:
+    for key in ("worker_hidden", "manager_hidden", "skill_runs"):
+      if values.get(key) is not None:
         values[key] = tuple(values[key])
     cfg = cls(**values)
     cfg.validate()
@@ -132,6 +136,18 @@ class TrainConfig:
         need(key, self.hierarchical, "null in mode=flat (frozen skills need the manager)")
         need(key, self.manager_action == "choice", "null unless manager_action=choice (each skill acts alone)")
         need(key, self.alpha_bias == 0.0, "null unless alpha_bias=0 (a bias would override the manager's choice)")
+    if self.skill_runs is not None:
+      need("skill_runs", self.reacher_run is None and self.gripper_run is None,
+           "null when reacher_run and gripper_run are set (two skills go by those keys)")
+      need("skill_runs", len(self.skill_runs) >= 2 and all(isinstance(r, str) and r for r in self.skill_runs),
+           "a list of two or more run folders, one per sub-task in the task's order, or null")
+      need("skill_runs", self.hierarchical, "null in mode=flat (frozen skills need the manager)")
+      need("skill_runs", self.manager_action == "choice", "null unless manager_action=choice (each skill acts alone)")
+      need("skill_runs", self.alpha_bias == 0.0, "null unless alpha_bias=0 (a bias would override the manager's choice)")
+    if self.flat_subtask is not None:
+      need("flat_subtask", isinstance(self.flat_subtask, str) and self.flat_subtask != "", "a sub-task's name or null")
+      need("flat_subtask", not self.hierarchical and self.flat_reward == "blended",
+           "null unless mode=flat flat_reward=blended (a flat run on one sub-task's reward)")
     need("flat_alpha_schedule", self.flat_alpha_schedule in SCHEDULES, f"one of {', '.join(SCHEDULES)}")
     need("worker_mean", self.worker_mean in WORKER_MEANS, f"one of {', '.join(WORKER_MEANS)}")
     need("alpha_bias", 0.0 <= self.alpha_bias <= 1.0, "in [0, 1]")
@@ -184,7 +200,12 @@ class TrainConfig:
 
   @property
   def frozen_skills(self) -> bool:
-    return self.reacher_run is not None or self.gripper_run is not None
+    return self.reacher_run is not None or self.gripper_run is not None or self.skill_runs is not None
+
+  @property
+  def skill_folders(self) -> tuple[str, ...]:
+    """The frozen skills' run folders, in the order of the sub-tasks they act for."""
+    return (self.reacher_run, self.gripper_run) if self.skill_runs is None else self.skill_runs
 
   @property
   def sees_alpha(self) -> bool:

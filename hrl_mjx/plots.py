@@ -42,8 +42,8 @@ BANDS = ("minmax", "std")
 LABEL_SKIP = {"run_dir", "resume", "overwrite", "seed", "log_every", "checkpoint_every"}  # never tell settings apart
 # Keys a run of one mode does not read: left out of that run's label (a flat run's manager_reward says nothing).
 UNUSED_KEYS = {"flat": {"manager_reward", "manager_action", "manager_lr", "alpha_bias", "bias_after", "worker_sees_alpha",
-                        "reacher_run", "gripper_run"},
-               "hierarchical": {"flat_reward", "flat_alpha", "flat_alpha_schedule"}}
+                        "reacher_run", "gripper_run", "skill_runs"},
+               "hierarchical": {"flat_reward", "flat_alpha", "flat_alpha_schedule", "flat_subtask"}}
 
 
 def read_metrics(run_dir) -> dict[str, np.ndarray]:

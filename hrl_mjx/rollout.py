@@ -111,14 +111,17 @@ def _pick(deterministic, mode: Callable, sample: Callable):
   return jnp.where(deterministic, mode(), sample())
 
 
-def step_weights(cfg: TrainConfig, window: jax.Array, t: jax.Array) -> jax.Array:
+def step_weights(cfg: TrainConfig, window: jax.Array, t: jax.Array, subtask: int | None = None) -> jax.Array:
   """The worker's sub-task weights at step t of its episode, [B, K]: the manager's (hierarchical), else flat
   mode's fixed or scheduled ones. For K = 2 these are (alpha, 1 - alpha) with alpha = flat_alpha, or falling
   from 1 to 0 over the episode; for K > 2 equal weights, or a schedule that hands the weight on from each
-  sub-task to the next (one-hot at K evenly spaced steps, linear in between)."""
+  sub-task to the next (one-hot at K evenly spaced steps, linear in between). `subtask`: the index of
+  cfg.flat_subtask, whose reward alone a flat run is then trained on (weights one-hot)."""
   if cfg.hierarchical:
     return window
   k = window.shape[-1]
+  if subtask is not None:
+    return jnp.broadcast_to(jax.nn.one_hot(subtask, k), t.shape + (k,))
   progress = t.astype(jnp.float32) / cfg.episode_length
   if k == 2:
     alpha = 1.0 - progress if cfg.flat_alpha_schedule == "linear" else jnp.full(t.shape, cfg.flat_alpha)
@@ -178,6 +181,16 @@ def num_subtasks(env: Env, cfg: TrainConfig) -> int:
   return max(len(names or ()), 2)
 
 
+def flat_subtask_index(env: Env, cfg: TrainConfig) -> int | None:
+  """The index of cfg.flat_subtask in the env's sub-tasks (None where unset); ValueError naming the allowed."""
+  if cfg.flat_subtask is None:
+    return None
+  names = blended_subtasks(env, cfg) or ()
+  if cfg.flat_subtask not in names:
+    raise ValueError(f"flat_subtask={cfg.flat_subtask!r} is invalid: must be one of {', '.join(names)}")
+  return names.index(cfg.flat_subtask)
+
+
 def blend(names: tuple[str, ...], weights: jax.Array, subtask_rewards: dict) -> jax.Array:
   """Eq. 17 over the named sub-tasks: alpha r_1 + (1 - alpha) r_2 for two, the dot product w . r for more."""
   if len(names) == 2:
@@ -190,6 +203,7 @@ def make_rollout(env: Env, cfg: TrainConfig, worker: Level, manager: Level | Non
   num_envs = cfg.envs
   names = blended_subtasks(env, cfg)
   k = num_subtasks(env, cfg)
+  subtask = flat_subtask_index(env, cfg)
 
   def reset_ended(runner: Runner, key) -> Runner:
     def reset(r: Runner) -> Runner:
@@ -214,7 +228,7 @@ def make_rollout(env: Env, cfg: TrainConfig, worker: Level, manager: Level | Non
     def worker_step(carry, key):
       r, window_weights = carry
       state, active = r.env_state, ~r.ended
-      weights = step_weights(cfg, window_weights, r.t)
+      weights = step_weights(cfg, window_weights, r.t, subtask)
       alpha = weights[..., 0]
       action, log_prob = worker_act(worker, cfg, worker_params, normalizer, state.obs, weights, key, deterministic)
       nstate = tree_where(active, jax.vmap(env.step)(state, action), state)

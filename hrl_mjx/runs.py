@@ -109,9 +109,10 @@ def check_unlocked(run_dir: str) -> None:
 # --- Klimek et al.'s frozen skills ------------------------------------------------------------------
 
 
-def check_skill_run(key: str, run_dir: str, env_cfg) -> None:
+def check_skill_run(key: str, run_dir: str, env_cfg, subtask: str | None = None) -> None:
   """UsageError unless `run_dir` holds a flat run trained on its own sub-task reward (reacher_run: alpha = 1,
-  gripper_run: alpha = 0) in an env that acts and observes as `env_cfg`."""
+  gripper_run: alpha = 0; an entry of skill_runs: flat_subtask set) in an env that acts and observes as
+  `env_cfg`."""
   from hrl_mjx.skills import SKILL_ALPHA
 
   def refuse(why):
@@ -122,19 +123,32 @@ def check_skill_run(key: str, run_dir: str, env_cfg) -> None:
     saved, saved_env, _ = saved_config(run_dir)
   except UsageError as e:
     refuse(f"must be a run folder with config.yaml and checkpoints/latest ({e})")
-  alpha = SKILL_ALPHA[key]
-  if saved.mode != "flat" or saved.flat_reward != "blended" or saved.flat_alpha_schedule != "constant" \
-      or saved.flat_alpha != alpha or saved.frozen_skills:
-    refuse(f"must be a flat run on its own reward (experiment=klimek_{key.split('_')[0]}: mode=flat "
-           f"flat_reward=blended flat_alpha={alpha})")
+  flat_blend = saved.mode == "flat" and saved.flat_reward == "blended" and not saved.frozen_skills
+  if key in SKILL_ALPHA:
+    alpha = SKILL_ALPHA[key]
+    if not flat_blend or saved.flat_alpha_schedule != "constant" or saved.flat_alpha != alpha \
+        or saved.flat_subtask is not None:
+      refuse(f"must be a flat run on its own reward (experiment=klimek_{key.split('_')[0]}: mode=flat "
+             f"flat_reward=blended flat_alpha={alpha})")
+  elif not flat_blend or saved.flat_subtask is None or (subtask is not None and saved.flat_subtask != subtask):
+    refuse(f"must be a flat run on {'its sub-task' if subtask is None else repr(subtask)}'s reward alone "
+           f"(mode=flat flat_reward=blended flat_subtask={subtask or 'NAME'})")
   for k in SAME_ENV:
     if getattr(saved_env, k) != getattr(env_cfg, k):
       refuse(f"its env.{k} is {getattr(saved_env, k)}, this run's is {getattr(env_cfg, k)} (they must match)")
 
 
 def check_skills(train_cfg, env_cfg) -> None:
-  """The skill runs of a Klimek run (none to check elsewhere)."""
-  if train_cfg.frozen_skills:
+  """The skill runs of a Klimek run (none to check elsewhere): each a flat run on its own sub-task, and over K
+  sub-tasks (skill_runs) one per sub-task, none twice."""
+  if train_cfg.skill_runs is not None:
+    for i, run_dir in enumerate(train_cfg.skill_runs):
+      check_skill_run(f"skill_runs[{i}]", run_dir, env_cfg)
+    subtasks = [saved_config(r)[0].flat_subtask for r in train_cfg.skill_runs]
+    if len(set(subtasks)) != len(subtasks):
+      raise UsageError(f"skill_runs={list(train_cfg.skill_runs)!r} is invalid: its runs are of the sub-tasks "
+                       f"{', '.join(subtasks)}; each sub-task's skill must come once")
+  elif train_cfg.frozen_skills:
     for key in ("reacher_run", "gripper_run"):
       check_skill_run(key, getattr(train_cfg, key), env_cfg)
 
@@ -147,13 +161,20 @@ def load_skill(run_dir: str):
   return Skill(trainer.worker, trainer.cfg, {"params": state.worker_params, "normalizer": state.normalizer})
 
 
-def frozen_worker(train_cfg):
-  """The worker Level of a Klimek run's two skills (read from their folders), else None."""
+def frozen_worker(train_cfg, subtask_names=None):
+  """The worker Level of a Klimek run's skills (read from their folders), else None. `subtask_names`: the env's
+  sub-tasks, which skill_runs must hold one skill each of, in their order (UsageError if not)."""
   if not train_cfg.frozen_skills:
     return None
   from hrl_mjx.skills import switch_worker
 
-  return switch_worker(load_skill(train_cfg.reacher_run), load_skill(train_cfg.gripper_run))
+  skills = [load_skill(r) for r in train_cfg.skill_folders]
+  if train_cfg.skill_runs is not None and subtask_names is not None:
+    got = tuple(s.cfg.flat_subtask for s in skills)
+    if got != tuple(subtask_names):
+      raise UsageError(f"skill_runs={list(train_cfg.skill_runs)!r} is invalid: its runs are of the sub-tasks "
+                       f"{', '.join(got)}; the task's are {', '.join(subtask_names)}, one run each in that order")
+  return switch_worker(*skills)
 
 
 # --- a run's trainer and checkpoint -----------------------------------------------------------------
@@ -198,7 +219,8 @@ def _trainer(make_env, env_cfg, train_cfg):
   if train_cfg.frozen_skills:
     from hrl_mjx.trainer import make_trainer
 
-    return make_trainer(make_env(env_cfg), train_cfg, worker=frozen_worker(train_cfg))
+    env = make_env(env_cfg)
+    return make_trainer(env, train_cfg, worker=frozen_worker(train_cfg, getattr(env, "subtask_names", None)))
   return _cached_trainer(make_env, env_cfg, train_cfg)
 
 

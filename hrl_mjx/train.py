@@ -135,9 +135,9 @@ def _train(cfg, train_cfg, env_cfg, logger, run_dir, resuming, primary, devices,
   from hrl_mjx import distributed, runs, tasks, trainer
   from hrl_mjx.checkpoint import Checkpointer
 
-  worker = runs.frozen_worker(train_cfg)
   with distributed.local_devices_first():
     env = tasks.get(cfg.get("task") or "grasp").make_env(env_cfg)
+  worker = runs.frozen_worker(train_cfg, getattr(env, "subtask_names", None))
   total, per_iter = train_cfg.num_iterations, train_cfg.steps_per_iter
   csv_path = os.path.join(run_dir, "metrics.csv")
   ckpt = writer = bar = wandb_run = None
@@ -159,6 +159,8 @@ def _train(cfg, train_cfg, env_cfg, logger, run_dir, resuming, primary, devices,
       for key in ("reacher_run", "gripper_run"):  # absolute: resume and evaluate may run elsewhere
         if cfg.get(key):
           cfg[key] = os.path.abspath(cfg[key])
+      if cfg.get("skill_runs"):
+        cfg.skill_runs = [os.path.abspath(r) for r in cfg.skill_runs]
       OmegaConf.save(cfg, os.path.join(run_dir, "config.yaml"), resolve=True)
       writer = SummaryWriter(os.path.join(run_dir, "tb"))
       if logger == "wandb":

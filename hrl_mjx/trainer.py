@@ -23,8 +23,9 @@ from flax import struct
 from hrl_mjx import distributed, tasks
 from hrl_mjx.agents import networks, ppo
 from hrl_mjx.config import TrainConfig
-from hrl_mjx.rollout import (EPISODE_FLAGS, ManagerBatch, Runner, WorkerBatch, blended_subtasks, init_runner, input_weights,
-                             make_rollout, manager_act, normalize, num_subtasks, step_weights, worker_act, worker_input)
+from hrl_mjx.rollout import (EPISODE_FLAGS, ManagerBatch, Runner, WorkerBatch, blended_subtasks, flat_subtask_index,
+                             init_runner, input_weights, make_rollout, manager_act, normalize, num_subtasks, step_weights,
+                             worker_act, worker_input)
 
 
 @struct.dataclass
@@ -167,7 +168,7 @@ def make_trainer(env: Env, cfg: TrainConfig, shard_minibatches: Callable | None 
   names = blended_subtasks(env, cfg)
   k = num_subtasks(env, cfg)
   if cfg.frozen_skills != (worker is not None):
-    raise ValueError("make_trainer: a frozen worker goes with reacher_run and gripper_run set, and only then "
+    raise ValueError("make_trainer: a frozen worker goes with reacher_run and gripper_run (or skill_runs) set, and only then "
                      f"(frozen_skills={cfg.frozen_skills}, worker given: {worker is not None})")
   if worker is None:
     worker = networks.make_worker(obs_size + cfg.sees_alpha * input_weights(k), env.action_size, cfg.worker_hidden, cfg.init_log_std,
@@ -326,6 +327,7 @@ def policy_factory(trainer: Trainer) -> Callable:
   """
   cfg, worker, manager = trainer.cfg, trainer.worker, trainer.manager
   k = num_subtasks(trainer.env, cfg)
+  subtask = flat_subtask_index(trainer.env, cfg)
 
   def make_policy(params, deterministic: bool = True):
     def policy(obs, key, carry: PolicyCarry | None = None):
@@ -338,7 +340,7 @@ def policy_factory(trainer: Trainer) -> Callable:
         _, _, decided = manager_act(manager, cfg, params.manager_params, params.normalizer, obs, carry.t, k_manager,
                                     deterministic, (params.alpha_bias, params.bias_after), k)
         weights = jnp.where((carry.t % cfg.tau == 0)[..., None], decided, weights)
-      weights = step_weights(cfg, weights, carry.t)
+      weights = step_weights(cfg, weights, carry.t, subtask)
       action, _ = worker_act(worker, cfg, params.worker_params, params.normalizer, obs, weights, k_worker, deterministic)
       return action, PolicyCarry(weights, carry.t + 1)
     return policy

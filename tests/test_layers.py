@@ -15,7 +15,8 @@ import hrl_mjx
 PACKAGE = os.path.dirname(os.path.abspath(hrl_mjx.__file__))
 CORE = ("hrl_mjx", "hrl_mjx.config", "hrl_mjx.rewards", "hrl_mjx.rollout", "hrl_mjx.trainer", "hrl_mjx.distributed",
         "hrl_mjx.skills", "hrl_mjx.brax_compat", "hrl_mjx.agents", "hrl_mjx.agents.networks", "hrl_mjx.agents.ppo", "hrl_mjx.tasks",
-        "hrl_mjx.tasks.grasp", "hrl_mjx.tasks.grasp.config", "hrl_mjx.tasks.grasp.env", "hrl_mjx.tasks.grasp.scripted")
+        "hrl_mjx.tasks.grasp", "hrl_mjx.tasks.grasp.config", "hrl_mjx.tasks.grasp.env", "hrl_mjx.tasks.grasp.scripted",
+        "hrl_mjx.tasks.pick_place", "hrl_mjx.tasks.pick_place.config", "hrl_mjx.tasks.pick_place.env")
 APP = ("hrl_mjx.cli", "hrl_mjx.runs", "hrl_mjx.checkpoint", "hrl_mjx.train", "hrl_mjx.evaluate", "hrl_mjx.render",
        "hrl_mjx.plots")
 

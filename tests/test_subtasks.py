@@ -122,3 +122,39 @@ def test_an_iteration_over_three_subtasks_trains_logs_each_weight_and_acts():
   action, carry = policy(state.obs, jax.random.PRNGKey(0), None)
   assert action.shape == (4, 1) and carry.weights.shape == (4, 3)
   np.testing.assert_allclose(np.asarray(carry.weights).sum(-1), 1.0, rtol=1e-6)
+
+
+def test_a_flat_run_on_one_subtask_is_paid_its_reward_alone():
+  _, _, wb, _ = three_rollout(mode="flat", flat_reward="blended", flat_subtask="b")
+  np.testing.assert_array_equal(np.asarray(wb.weights), np.broadcast_to([0.0, 1.0, 0.0], wb.weights.shape))
+  np.testing.assert_allclose(np.asarray(wb.reward), SUB[1])
+  with pytest.raises(ValueError, match="flat_subtask='d' is invalid: must be one of a, b, c"):
+    three_rollout(mode="flat", flat_reward="blended", flat_subtask="d")
+  with pytest.raises(ValueError, match="flat_subtask"):
+    TrainConfig(flat_subtask="a").validate()  # hierarchical: only a flat blended run trains on one sub-task
+
+
+def test_frozen_skills_over_three_subtasks_act_as_the_one_the_manager_picks():
+  """Klimek et al. over K skills: a categorical manager picks sub-task i, and the worker acts as skill i."""
+  from hrl_mjx.skills import Skill, switch_worker
+
+  skills = []
+  for i, name in enumerate(ThreeEnv.subtask_names):
+    trainer, ts, _, _ = three_rollout(mode="flat", flat_reward="blended", flat_subtask=name, seed=i)
+    skills.append(Skill(trainer.worker, trainer.cfg, {"params": ts.worker_params, "normalizer": ts.normalizer}))
+  worker = switch_worker(*skills)
+  obs = jnp.tile(jnp.array([[1.0, 0.0, 1.0]]), (3, 1))
+  chosen = worker.mode(worker.dist(worker.init(None), jnp.concatenate([obs, jnp.eye(3)], -1)))
+  for i, skill in enumerate(skills):  # row i picked sub-task i: skill i's mean action on its own one-hot input
+    x = jnp.concatenate([obs[i:i + 1], jax.nn.one_hot(jnp.array([i]), 3)], -1)
+    np.testing.assert_allclose(chosen[i], skill.level.mode(skill.level.dist(skill.params["params"], x))[0], rtol=1e-6)
+  assert len({float(a[0]) for a in chosen}) == 3  # three different skills, three different actions
+
+  env = ThreeEnv([0.0, 0.0, 0.0, 0.0])
+  cfg = TrainConfig(tau=TAU, envs=4, episode_length=20, windows_per_iter=4, num_minibatches=1, worker_hidden=(8,),
+                    manager_hidden=(8,), normalize_obs=False, manager_action="choice", skill_runs=("x", "y", "z"))
+  trainer = make_trainer(env, cfg, worker=worker)
+  ts = trainer.init(jax.random.PRNGKey(0))
+  ts2, metrics = jax.jit(trainer.iteration)(ts)
+  assert np.isfinite(float(metrics["manager_policy_loss"]))
+  jax.tree.map(np.testing.assert_array_equal, ts2.worker_params, ts.worker_params)  # the skills stay frozen
