@@ -7,6 +7,7 @@ import os
 import pytest
 from omegaconf import OmegaConf
 
+from cli_utils import ROOT
 from hrl_mjx import tasks
 from hrl_mjx.cli import ALGO_KEYS, CONFIG_DIR, TRAIN_KEYS, UsageError, build_configs, compose, one_line
 from hrl_mjx.config import TrainConfig
@@ -85,3 +86,19 @@ def test_a_value_of_the_wrong_type_names_its_key(override, key):
     compose([override])
   line = one_line(info.value)
   assert line.startswith(f"{key}: ") and "\n" not in line, line
+
+
+@pytest.mark.parametrize("task", ["grasp", "pick_place"])
+def test_docs_cli_names_every_key(task):
+  """docs/cli.md, the page of every command and key, names each key the CLI takes for each shipped task."""
+  text = open(os.path.join(ROOT, "docs", "cli.md")).read()
+
+  def keys(node, prefix=""):
+    for k, v in node.items():
+      if isinstance(v, dict) and k in ("env", "algo", "distributed"):
+        yield from keys(v, f"{prefix}{k}.")
+      else:
+        yield prefix + k
+
+  missing = [k for k in keys(OmegaConf.to_container(compose([f"task={task}"]))) if f"`{k}`" not in text]
+  assert not missing, f"docs/cli.md names no {', '.join(missing)}"

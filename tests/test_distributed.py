@@ -21,12 +21,16 @@ from cli_utils import ROOT, read_csv
 
 SCRIPT = os.path.join(ROOT, "tests", "distributed_script.py")
 ITERS = 2
-SLOW = ["lr=1e-4", "manager_lr=1e-4"]  # on top of TINY: smaller steps, less drift; same program
+# On top of TINY: smaller steps, less drift; and the point mass of examples/ (a task of the user's own, an MJX scene
+# that compiles in seconds), since what is tested is the sharding, the collectives and the run folder, not the arm.
+SLOW = ["lr=1e-4", "manager_lr=1e-4", "task=point_mass:PointMassEnv"]
+EXAMPLES = os.path.join(ROOT, "examples")
 TIMING = {"sps", "wall_s"}
 
 
 def script(*args):
-  return subprocess.Popen([sys.executable, SCRIPT, *map(str, args), *SLOW], cwd=ROOT,
+  env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [EXAMPLES, os.environ.get("PYTHONPATH")])))
+  return subprocess.Popen([sys.executable, SCRIPT, *map(str, args), *SLOW], cwd=ROOT, env=env,
                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 

@@ -10,7 +10,7 @@ import pytest
 from hrl_mjx import rewards
 from hrl_mjx.tasks.grasp import GraspConfig, GraspEnv, default_config
 from hrl_mjx.tasks.grasp.env import NUM_ARM_JOINTS, WORKSPACE_LO
-from hrl_mjx.tasks.grasp.scripted import scripted_action
+from hrl_mjx.tasks.grasp.scripted import move_hand, scripted_action
 
 from conftest import BATCH
 
@@ -186,16 +186,11 @@ def test_cartesian_actions_move_the_hand_and_grasp(starts):
   np.testing.assert_allclose(state.obs[:, -3:], np.asarray(state.info["hand_target"]) - hand, atol=1e-5)
   obj = np.asarray(state.pipeline_state.site_xpos[:, obj_id])
 
-  def go(state, goal, claw, steps):
-    for _ in range(steps):
-      move = np.clip((goal - np.asarray(state.info["hand_target"])) / env.config.hand_step, -1, 1)
-      state = step(state, jnp.asarray(np.concatenate([move, np.full((n, 1), claw)], 1), jnp.float32))
-    return state
 
-  state = go(state, obj + [0, 0, 0.08], 1.0, 40)
-  state = go(state, obj, 1.0, 20)
-  state = go(state, obj, -1.0, 20)
-  state = go(state, obj + [0, 0, 0.12], -1.0, 30)
+  state = move_hand(env, step, state, obj + [0, 0, 0.08], 1.0, 40)
+  state = move_hand(env, step, state, obj, 1.0, 20)
+  state = move_hand(env, step, state, obj, -1.0, 20)
+  state = move_hand(env, step, state, obj + [0, 0, 0.12], -1.0, 30)
   m = state.metrics
   assert np.all(np.asarray(m["success"]) == 1.0), "the cartesian scripted grasp must lift every box"
   xpos = state.pipeline_state.site_xpos

@@ -31,3 +31,14 @@ def scripted_action(env: GraspEnv, state: State) -> jnp.ndarray:
   arm = 2.0 * (joints - lo) / (hi - lo) - 1.0
   claw = jnp.where(t < DESCEND, 1.0, -1.0)
   return jnp.clip(jnp.concatenate([arm, claw[None]]), -1.0, 1.0)
+
+
+def move_hand(env: GraspEnv, step, state: State, goal, claw: float, steps: int) -> State:
+  """With action_mode=cartesian: `steps` steps of a batch (step: the jitted, vmapped env.step) that move each hand
+  target straight towards goal [B, 3] at up to hand_step a step, the claw at `claw` (-1 shut, +1 open)."""
+  import numpy as np
+
+  for _ in range(steps):
+    move = np.clip((goal - np.asarray(state.info["hand_target"])) / env.config.hand_step, -1, 1)
+    state = step(state, jnp.asarray(np.concatenate([move, np.full((len(move), 1), claw)], 1), jnp.float32))
+  return state
