@@ -164,7 +164,7 @@ def test_alpha_is_printed_only_where_it_pays(tmp_path, monkeypatch):
   qpos, qvel = np.tile(model.qpos0, (steps, 1, 1)), np.zeros((steps, 1, model.nv))
   env = type("Env", (), {"mj_model": model})
   monkeypatch.setattr(render, "check_args", lambda *args: None)
-  monkeypatch.setattr(render, "trajectory", lambda *args: (env, qpos, qvel, np.full((steps, 1), 0.5), 7))
+  monkeypatch.setattr(render, "trajectory", lambda *args, **kw: (env, qpos, qvel, np.full((steps, 1), 0.5), 7, None))
   text = {}
   for reward in ("task", "blended"):
     run = tmp_path / reward
