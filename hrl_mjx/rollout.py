@@ -174,11 +174,10 @@ def blended_subtasks(env: Env, cfg: TrainConfig) -> tuple[str, ...] | None:
 
 
 def num_subtasks(env: Env, cfg: TrainConfig) -> int:
-  """K, the number of weights the manager outputs: the env's sub-tasks where the run blends them, else 2."""
+  """K, the number of weights: the env's sub-tasks where the run blends them (a hierarchical run always does),
+  else 2 (a flat run on the task reward, whose weights nothing reads)."""
   names = blended_subtasks(env, cfg)
-  if names is None and cfg.hierarchical:
-    names = tuple(getattr(env, "subtask_names", ()))
-  return max(len(names or ()), 2)
+  return len(names) if names else 2
 
 
 def flat_subtask_index(env: Env, cfg: TrainConfig) -> int | None:
