@@ -131,7 +131,7 @@ class TrainConfig:
     for key in ("reacher_run", "gripper_run"):
       need(key, (self.reacher_run is None) == (self.gripper_run is None),
            "set together with " + ("gripper_run" if key == "reacher_run" else "reacher_run") + " or both null")
-      if self.frozen_skills:
+      if self.reacher_run is not None or self.gripper_run is not None:
         need(key, isinstance(getattr(self, key), str) and getattr(self, key) != "", "a run folder or null")
         need(key, self.hierarchical, "null in mode=flat (frozen skills need the manager)")
         need(key, self.manager_action == "choice", "null unless manager_action=choice (each skill acts alone)")

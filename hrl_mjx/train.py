@@ -135,8 +135,14 @@ def _train(cfg, train_cfg, env_cfg, logger, run_dir, resuming, primary, devices,
   from hrl_mjx import distributed, runs, tasks, trainer
   from hrl_mjx.checkpoint import Checkpointer
 
+  from hrl_mjx.rollout import flat_subtask_index
+
   with distributed.local_devices_first():
     env = tasks.get(cfg.get("task") or "grasp").make_env(env_cfg)
+  try:
+    flat_subtask_index(env, train_cfg)  # a name only the env knows: checked before anything compiles
+  except ValueError as e:
+    raise UsageError(str(e)) from None
   worker = runs.frozen_worker(train_cfg, getattr(env, "subtask_names", None))
   total, per_iter = train_cfg.num_iterations, train_cfg.steps_per_iter
   csv_path = os.path.join(run_dir, "metrics.csv")

@@ -108,7 +108,8 @@ def test_multirun_one_folder_per_job_and_seeds_differ(trained, tmp_path):
                                       ("lr=inf", "lr"), ("algo.gamma=nan", "gamma"), ("env.c1=-inf", "env.c1"),
                                       ("env.object_x=[0.2,inf]", "env.object_x"), ("log_every=0", "log_every"),
                                       ("checkpoint_every=0", "checkpoint_every"), ("seed=-1", "seed"),
-                                      (f"seed={2**63}", "seed")])
+                                      (f"seed={2**63}", "seed"), ("skill_runs=[a,b]", "skill_runs"),
+                                      ("flat_subtask=reacher", "flat_subtask")])
 def test_bad_values_name_the_key(arg, key):
   with pytest.raises(UsageError, match=key):
     build_configs(compose([arg]))
@@ -121,6 +122,15 @@ def test_bad_input_one_line_exit_2_nothing_written(tmp_path, arg, key):
   assert proc.returncode == 2
   lines = [line for line in proc.stderr.splitlines() if line.strip()]
   assert len(lines) == 1 and key in lines[0] and "Traceback" not in proc.stderr
+  assert not (tmp_path / "r").exists()
+
+
+def test_a_sub_task_the_task_lacks_is_one_line_exit_2_nothing_written(tmp_path):
+  proc = cli("hrl_mjx.train", "mode=flat", "flat_reward=blended", "flat_subtask=place", f"run_dir={tmp_path / 'r'}",
+             check=False)
+  lines = [line for line in proc.stderr.splitlines() if line.strip()]
+  assert proc.returncode == 2 and lines == ["error: flat_subtask='place' is invalid: must be one of reacher, gripper"], \
+      proc.stderr[-2000:]
   assert not (tmp_path / "r").exists()
 
 
