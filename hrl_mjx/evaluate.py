@@ -74,15 +74,14 @@ def write_eval(run_dir: str, summary: dict, alpha, folder: str = "eval", weights
   import numpy as np
 
   out = os.path.join(run_dir, folder)
+  os.makedirs(out, exist_ok=True)
   if weights is not None and names:
-    os.makedirs(out, exist_ok=True)
     columns = [np.arange(weights.shape[0])]
     for i in range(len(names)):
       columns += [weights[..., i].mean(1), weights[..., i].std(1)]
     header = ",".join(["t"] + [f"weight_{n}_{stat}" for n in names for stat in ("mean", "sd")])
     np.savetxt(os.path.join(out, "weights_mean.csv"), np.stack(columns, 1), fmt=["%d"] + ["%.6f"] * (2 * len(names)),
                delimiter=",", header=header, comments="")
-  os.makedirs(out, exist_ok=True)
   steps, episodes = alpha.shape
   ep, t = np.meshgrid(np.arange(episodes), np.arange(steps), indexing="ij")
   np.savetxt(os.path.join(out, "alpha_trace.csv"), np.stack([ep.ravel(), t.ravel(), alpha.T.ravel()], 1),

@@ -75,9 +75,9 @@ class RunLock:
     try:
       fcntl.flock(self._fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except BlockingIOError:
-      holder = os.read(self._fd, 200).decode(errors="replace").strip() or "another process"
+      error = _in_use(run_dir, self._fd)
       os.close(self._fd)
-      raise UsageError(f"run_dir={run_dir!r} is in use by {holder}: wait until it ends, or pass another run_dir") from None
+      raise error from None
     left = os.read(self._fd, 200).decode(errors="replace").strip()
     if left:  # a holder that ended without releasing: killed, or its host went down
       print(f"note: took over the lock of {run_dir} from {left}, which is no longer running", file=sys.stderr)
@@ -91,6 +91,12 @@ class RunLock:
       self._fd = None
 
 
+def _in_use(run_dir: str, fd: int) -> UsageError:
+  """The refusal of a run folder that a live training holds, naming the holder its lock file names."""
+  holder = os.read(fd, 200).decode(errors="replace").strip() or "another process"
+  return UsageError(f"run_dir={run_dir!r} is in use by {holder}: wait until it ends, or pass another run_dir")
+
+
 def check_unlocked(run_dir: str) -> None:
   """UsageError if a live training holds `run_dir` (nothing is written: the lock is only probed)."""
   path = os.path.join(run_dir, LOCK)
@@ -100,8 +106,7 @@ def check_unlocked(run_dir: str) -> None:
   try:
     fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
   except BlockingIOError:
-    holder = os.read(fd, 200).decode(errors="replace").strip() or "another process"
-    raise UsageError(f"run_dir={run_dir!r} is in use by {holder}: wait until it ends, or pass another run_dir") from None
+    raise _in_use(run_dir, fd) from None
   finally:
     os.close(fd)
 
@@ -109,7 +114,7 @@ def check_unlocked(run_dir: str) -> None:
 # --- Klimek et al.'s frozen skills ------------------------------------------------------------------
 
 
-def check_skill_run(key: str, run_dir: str, env_cfg, subtask: str | None = None) -> None:
+def check_skill_run(key: str, run_dir: str, env_cfg) -> None:
   """UsageError unless `run_dir` holds a flat run trained on its own sub-task reward (reacher_run: alpha = 1,
   gripper_run: alpha = 0; an entry of skill_runs: flat_subtask set) in an env that acts and observes as
   `env_cfg`."""
@@ -130,9 +135,8 @@ def check_skill_run(key: str, run_dir: str, env_cfg, subtask: str | None = None)
         or saved.flat_subtask is not None:
       refuse(f"must be a flat run on its own reward (experiment=klimek_{key.split('_')[0]}: mode=flat "
              f"flat_reward=blended flat_alpha={alpha})")
-  elif not flat_blend or saved.flat_subtask is None or (subtask is not None and saved.flat_subtask != subtask):
-    refuse(f"must be a flat run on {'its sub-task' if subtask is None else repr(subtask)}'s reward alone "
-           f"(mode=flat flat_reward=blended flat_subtask={subtask or 'NAME'})")
+  elif not flat_blend or saved.flat_subtask is None:
+    refuse("must be a flat run on its sub-task's reward alone (mode=flat flat_reward=blended flat_subtask=NAME)")
   for k in SAME_ENV:
     if getattr(saved_env, k) != getattr(env_cfg, k):
       refuse(f"its env.{k} is {getattr(saved_env, k)}, this run's is {getattr(env_cfg, k)} (they must match)")
