@@ -31,6 +31,7 @@ import csv
 import dataclasses
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -47,11 +48,26 @@ BASELINES = {
 }
 # Klimek et al. (paper section 3): two skills pre-trained as flat runs, then frozen under a manager
 # that picks one every tau = 8 steps. Seed s of the manager uses the skills of seed s.
+# A cell's override value `skill:CELL` stands for the run folder of the same seed of cell CELL of the sweep:
+# the cell waits for CELL, and seed s of it gets seed s's folder.
 SKILLS = {"klimek_reacher": ["experiment=klimek_reacher"], "klimek_gripper": ["experiment=klimek_gripper"]}
-KLIMEK = {"klimek": ["experiment=klimek"]}
-def skill_dir(out: str, skill: str, seed: int) -> str:
-  """Where the sweep keeps seed `seed` of the Klimek skill `skill` (reacher | gripper)."""
-  return os.path.abspath(os.path.join(out, f"klimek_{skill}", str(seed)))
+KLIMEK = {"klimek": ["experiment=klimek", "reacher_run=skill:klimek_reacher", "gripper_run=skill:klimek_gripper"]}
+SKILL_REF = re.compile(r"skill:([A-Za-z0-9_]+)")
+
+
+def skill_dir(out: str, cell: str, seed: int) -> str:
+  """Where the sweep keeps seed `seed` of cell `cell`: the folder a `skill:CELL` override stands for."""
+  return os.path.abspath(os.path.join(out, cell, str(seed)))
+
+
+def skill_refs(overrides: list[str]) -> list[str]:
+  """The cells whose run folders `overrides` name as `skill:CELL`, in order."""
+  return list(dict.fromkeys(m for o in overrides for m in SKILL_REF.findall(o.split("=", 1)[-1])))
+
+
+def with_skills(overrides: list[str], out: str, seed: int) -> list[str]:
+  """`overrides` with each `skill:CELL` replaced by the folder of seed `seed` of that cell."""
+  return [SKILL_REF.sub(lambda m: skill_dir(out, m.group(1), seed), o) for o in overrides]
 
 
 QUICK = ["envs=16", "env.episode_length=40", "algo.windows_per_iter=2", "algo.worker_hidden=[32,32]",
@@ -244,19 +260,21 @@ def run_group(members: list[tuple[str, list[str]]], seeds: int, eval_episodes: i
   import numpy as np
   from omegaconf import OmegaConf
 
+  from hrl_mjx import tasks
   from hrl_mjx.checkpoint import Checkpointer
-  from hrl_mjx.tasks.grasp import GraspEnv
-  from hrl_mjx.evaluate import summarize, write_eval
-  from hrl_mjx.runs import frozen_worker, load_skill
+  from hrl_mjx.evaluate import summarize, weight_summary, write_eval
+  from hrl_mjx.rollout import blended_subtasks
+  from hrl_mjx.runs import frozen_worker
   from hrl_mjx.train import build_configs, compose, enable_compilation_cache
   from hrl_mjx.trainer import make_trainer
   from tqdm.auto import tqdm
 
   enable_compilation_cache()
   names = [name for name, _ in members]
-  # The first seed's skills give a Klimek cell's structure; every seed gets its own below.
-  cfgs = [compose(o + [f"{k}_run={skill_dir(out, k, first_seed)}" for k in ("reacher", "gripper")] if name in KLIMEK else o)
-          for name, o in members]
+  ids = range(first_seed, first_seed + seeds)
+  # Seed s of a cell with skills (skill:CELL) gets the skills of seed s; the first seed's give the structure.
+  seed_cfgs = [[compose(with_skills(o, out, s)) for s in ids] for _, o in members]
+  cfgs = [c[0] for c in seed_cfgs]
   builds = [build_configs(c) for c in cfgs]
   for name, b in zip(names[1:], builds[1:]):
     key = program_difference(builds[0], b)
@@ -264,9 +282,10 @@ def run_group(members: list[tuple[str, list[str]]], seeds: int, eval_episodes: i
       sys.exit(f"error: cells {names[0]} and {name} cannot train as one program: they differ in {key} "
                f"(allowed to differ: {', '.join(BIAS_KEYS)})")
   train_cfg, env_cfg = builds[0]
-  worker = frozen_worker(train_cfg)  # a Klimek cell's skills (the first seed's: its structure), else None
-  trainer = make_trainer(GraspEnv(env_cfg), train_cfg, worker=worker)
-  ids = range(first_seed, first_seed + seeds)
+  make_env = tasks.get(cfgs[0].get("task") or "grasp").make_env
+  env = make_env(env_cfg)
+  worker = frozen_worker(train_cfg, env.subtask_names)  # a Klimek cell's skills (the first seed's), else None
+  trainer = make_trainer(env, train_cfg, worker=worker)
   # One seed at a time: a vmapped init runs batched QRs (the orthogonal initialiser) whose LAPACK kernels,
   # on a 2-core CPU, each waited on XLA's thread pool for chunks only the other could run, and hung (gdb).
   init = trainer.init  # outside jit: its costly part (trainer.start) is one program for exp1 and exp2
@@ -274,8 +293,8 @@ def run_group(members: list[tuple[str, list[str]]], seeds: int, eval_episodes: i
   stack = lambda trees: jax.tree.map(lambda *x: jax.numpy.stack(x), *trees)  # noqa: E731
   # seed s = the CLI's seed=s; each member's own bias (data of the state); member-major: [members * seeds]
   states = stack([with_bias(init(jax.random.PRNGKey(s)), tc) for tc, _ in builds for s in ids])
-  if train_cfg.frozen_skills:
-    skills = [{k: load_skill(skill_dir(out, k, s)).params for k in ("reacher", "gripper")} for _ in members for s in ids]
+  if train_cfg.frozen_skills:  # each seed's own skills' params, in the first seed's structure
+    skills = [frozen_worker(build_configs(c)[0]).init(None) for per_seed in seed_cfgs for c in per_seed]
     states = states.replace(worker_params=stack(skills))
   per_iter, runs = train_cfg.steps_per_iter, seeds * len(members)
   # stderr (OUT/logs/<cell>.err) gets a progress bar, whose latest line run_cells relays to the console.
@@ -295,31 +314,32 @@ def run_group(members: list[tuple[str, list[str]]], seeds: int, eval_episodes: i
   states, metrics, compile_s, train_s, first = train_in_chunks(trainer, states, chunk, partial, tick, compiled)
   bar.close()
   # Every cell is evaluated from the paper's home starts, also the gripper skill trained near the object.
-  home = trainer if env_cfg.near_start == env_cfg.held_start == 0 else make_trainer(
-      GraspEnv(dataclasses.replace(env_cfg, near_start=0.0, held_start=0.0)), train_cfg, worker=worker)
+  starts = {k: 0.0 for k in ("near_start", "held_start") if getattr(env_cfg, k, 0.0) != 0.0}
+  home = make_trainer(make_env(dataclasses.replace(env_cfg, **starts)), train_cfg, worker=worker) if starts else trainer
   evaluate = jax.jit(jax.vmap(lambda s, k: home.evaluate(s, k, eval_episodes)[0]))
   eval_keys = jax.numpy.stack([jax.random.fold_in(jax.random.PRNGKey(12345), s) for _ in members for s in ids])  # by seed alone
   wb = jax.device_get(evaluate(states, eval_keys))
   metrics = jax.device_get(metrics)
   trained = (train_cfg.num_iterations - first) * per_iter * runs  # by this process
+  subtasks = blended_subtasks(trainer.env, train_cfg)  # the names of the weights a row reports, if any
   rows = []
-  for j, (name, cfg) in enumerate(zip(names, cfgs)):
+  for j, name in enumerate(names):
     seed_rows = []
     for i, s in enumerate(ids):
       k = j * seeds + i
       folder = os.path.join(out, name, str(s))
       os.makedirs(folder, exist_ok=True)
-      own = {"seed": s, "run_dir": folder}
-      if train_cfg.frozen_skills:  # seed s trained with the skills of seed s
-        own |= {f"{sk}_run": skill_dir(out, sk, s) for sk in ("reacher", "gripper")}
-      OmegaConf.save(OmegaConf.merge(cfg, own), os.path.join(folder, "config.yaml"))
+      own = {"seed": s, "run_dir": folder}  # and seed s's skills, where it has them
+      OmegaConf.save(OmegaConf.merge(seed_cfgs[j][i], own), os.path.join(folder, "config.yaml"))
       iters = write_metrics_csv(os.path.join(folder, "metrics.csv"), {m: v[k] for m, v in metrics.items()}, per_iter)
       ckpt = Checkpointer(folder)  # the final state: `python -m hrl_mjx.render run_dir=<folder>` reads it
       ckpt.save(iters, jax.tree.map(lambda x, k=k: x[k], states))
       ckpt.close()
       wb_s = jax.tree.map(lambda x, k=k: x[k], wb)
       summary = {"run_dir": os.path.abspath(folder), "step": iters * per_iter} | summarize(wb_s, trainer.env.enclosed_width)
-      write_eval(folder, summary, np.asarray(wb_s.alpha))
+      if subtasks and len(subtasks) > 2:
+        summary |= weight_summary(np.asarray(wb_s.weights), subtasks)
+      write_eval(folder, summary, np.asarray(wb_s.alpha), weights=np.asarray(wb_s.weights), names=subtasks)
       seed_rows.append(summary)
     row = {"cell": name, "tau": train_cfg.tau, "mode": train_cfg.mode, "seeds": seeds, "first_seed": first_seed,
            "env_steps": train_cfg.num_iterations * per_iter}
@@ -327,6 +347,8 @@ def run_group(members: list[tuple[str, list[str]]], seeds: int, eval_episodes: i
       vals = np.array([r[f] for r in seed_rows])
       row[f] = round(float(vals.mean()), 3)
       row[f + "_sd"] = round(float(vals.std()), 3)
+    for when in ("weights_start", "weights_end") if "weights_start" in seed_rows[0] else ():  # over K > 2 sub-tasks
+      row[when] = {n: round(float(np.mean([r[when][n] for r in seed_rows])), 3) for n in subtasks}
     # With several members, the times and the rate are the whole program's: all members' steps.
     row |= {"compile_s": round(compile_s, 1), "train_s": round(train_s, 1),
             "steps_per_s": round(trained / train_s, 1) if train_s else None}
@@ -399,7 +421,7 @@ def run_cells(cells: list[tuple[str, list[str]]], extra: list[str], seeds: int, 
   # A member finished and the other not (a process stopped between their cell.json): the other alone, from its start.
   units = [[c for c in g if c[0] not in kept] for g in groups]
   units = [u for u in units if u]
-  waits = {_unit_name(u): [s for s in SKILLS if s in names and any(n in KLIMEK for n, _ in u)] for u in units}
+  waits = {_unit_name(u): [s for _, o in u for s in skill_refs(o) if s in names] for u in units}
   sweep = _Scheduler(command, waits, parallel, out, env)
   sweep.rows.update(kept)
   previous = signal.signal(signal.SIGTERM, lambda *_: sys.exit("error: stopped by SIGTERM"))  # runs the finally

@@ -91,10 +91,10 @@ def _fake_cells(log):
 
 
 def test_sweep_runs_cells_in_parallel_and_the_klimek_manager_after_its_skills(tmp_path):
-  from benchmarks.tau_sweep import run_cells
+  from benchmarks.tau_sweep import KLIMEK, run_cells
 
   log = tmp_path / "log"
-  cells = [(n, []) for n in ("klimek", "exp1_tau5", "klimek_reacher", "klimek_gripper", "flat_task")]
+  cells = [(n, KLIMEK.get(n, [])) for n in ("klimek", "exp1_tau5", "klimek_reacher", "klimek_gripper", "flat_task")]
   rows = run_cells(cells, [], 1, 1, str(tmp_path / "out"), parallel=2, command=_fake_cells(log))
   assert [r["cell"] for r in rows] == [n for n, _ in cells]  # the order asked for, not the order finished
   events = log.read_text().split("\n")[:-1]
@@ -132,13 +132,30 @@ def test_sweep_names_the_cells_that_failed_and_skips_what_waits_on_them(tmp_path
   from benchmarks import tau_sweep
 
   log = tmp_path / "log"
-  cells = [("klimek_reacher", []), ("flat_task", []), ("klimek", [])]  # the manager waits on a skill that fails
+  cells = [("klimek_reacher", []), ("flat_task", []), ("klimek", tau_sweep.KLIMEK["klimek"])]  # waits on a skill that fails
   command = _fake_cells(log)
   with pytest.raises(SystemExit, match="klimek_reacher, klimek did not finish"):
     tau_sweep.run_cells(cells, [], 1, 1, str(tmp_path / "out"), parallel=3,
                         command=lambda m: command([("fail_reacher", o) if n == "klimek_reacher" else (n, o) for n, o in m]))
   text = log.read_text()
   assert "end fail_reacher" in text and "end flat_task" in text and "start klimek" not in text
+
+
+def test_a_cell_that_names_skill_cells_waits_for_all_of_them_and_gets_each_seeds_own_folders(tmp_path):
+  """pick_place's klimek cell names three skill cells in a list (skill:CELL): it starts after all three have
+  ended, and seed s's overrides name seed s's folder of each."""
+  from benchmarks import pick_place, tau_sweep
+
+  log, out = tmp_path / "log", tmp_path / "out"
+  cells = [(n, pick_place.CELLS[n]) for n in ("klimek", "skill_reach", "skill_grasp", "skill_place", "flat_task")]
+  rows = tau_sweep.run_cells(cells, [], 1, 1, str(out), parallel=3, command=_fake_cells(log))
+  assert [r["cell"] for r in rows] == [n for n, _ in cells]
+  events = log.read_text().split("\n")[:-1]
+  assert events.index("start klimek") > max(events.index(f"end {s}") for s in pick_place.SKILL_CELLS)
+  overrides = pick_place.CELLS["klimek"]
+  assert tau_sweep.skill_refs(overrides) == list(pick_place.SKILL_CELLS)
+  runs = [o for o in tau_sweep.with_skills(overrides, str(out), 3) if o.startswith("skill_runs=")]
+  assert runs == ["skill_runs=[" + ",".join(str(out / s / "3") for s in pick_place.SKILL_CELLS) + "]"]
 
 
 @pytest.mark.parametrize("script,argv,message", [
@@ -167,7 +184,7 @@ def test_klimek_cell_checks_the_skills_of_its_own_first_seed(tmp_path, monkeypat
 
   monkeypatch.setattr(hrl_mjx.train, "compose", compose)
   with pytest.raises(RuntimeError, match="stop before"):
-    tau_sweep.run_cell("klimek", ["experiment=klimek"], 2, 8, str(tmp_path), first_seed=1)
+    tau_sweep.run_cell("klimek", tau_sweep.KLIMEK["klimek"], 2, 8, str(tmp_path), first_seed=1)
   assert f"reacher_run={tmp_path / 'klimek_reacher' / '1'}" in seen
   assert f"gripper_run={tmp_path / 'klimek_gripper' / '1'}" in seen
 

@@ -1,0 +1,86 @@
+"""The table of experiment=pick_place over several seeds against its baselines, at one budget.
+
+    python3 benchmarks/pick_place.py --seeds 4 --parallel 3 --out runs/pick_place     # GPU: the whole table
+    python3 benchmarks/pick_place.py --seeds 4 --only klimek --out runs/pick_place    # the skills, then Klimek
+    python benchmarks/pick_place.py --quick --out /tmp/pick_place_quick               # CPU smoke: tiny sizes
+
+Cells, all at the preset's env, budget (--steps per seed), network sizes and PPO settings:
+  hierarchical  experiment=pick_place: the manager's weights over reach, grasp, place (Dirichlet), eq. 17
+  flat_task     flat PPO on the task reward (no manager, no eq. 17)
+  flat_equal    flat PPO on the fixed equal blend (1/3 of each sub-task's reward)
+  skill_reach, skill_grasp, skill_place
+                Klimek et al.'s three skills: flat PPO on one sub-task's reward alone, from the states that
+                sub-task meets (reach: home starts; grasp: near the box or holding it; place: holding it)
+  klimek        a manager that picks one of the three frozen skills every tau steps, on the task reward
+The budget is env steps per seed: each skill and the Klimek manager train a quarter of it, so that the
+klimek row has seen as many env steps as the others. As in
+tau_sweep.py, the seeds of a cell train at once in one vmapped computation, each cell in a fresh process
+(--parallel at once share the card); each seed is a run folder OUT/<cell>/<seed>, evaluated on
+--eval-episodes deterministic episodes from home starts; `python -m hrl_mjx.plots OUT/hierarchical` draws the
+three weights. The summary goes to OUT/summary.json and, for all cells (no --quick, no --only), to
+benchmarks/results/pick_place_<platform>.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+sys.path.insert(0, os.path.dirname(__file__))
+from common import report  # noqa: E402
+from tau_sweep import check_counts, run_cells  # noqa: E402
+
+PRESET = ["experiment=pick_place"]
+FLAT_ON = ["mode=flat", "flat_reward=blended"]  # eq. 17 with fixed weights, or one sub-task's (flat_subtask)
+CELLS = {
+    "hierarchical": PRESET,
+    "flat_task": PRESET + ["mode=flat"],
+    "flat_equal": PRESET + FLAT_ON,
+    "skill_reach": PRESET + FLAT_ON + ["flat_subtask=reach", "env.held_start=0.0"],
+    "skill_grasp": PRESET + FLAT_ON + ["flat_subtask=grasp", "env.near_start=0.75"],
+    "skill_place": PRESET + FLAT_ON + ["flat_subtask=place", "env.held_start=1.0"],
+    "klimek": PRESET + ["manager_action=choice", "skill_runs=[skill:skill_reach,skill:skill_grasp,skill:skill_place]"],
+}
+SKILL_CELLS = ("skill_reach", "skill_grasp", "skill_place")
+KLIMEK_CELLS, KLIMEK_PARTS = SKILL_CELLS + ("klimek",), 4  # three skills and the manager share the budget
+# CPU smoke sizes: 8 envs, 50-step episodes, small networks (the sub-tasks, target and success as the preset's).
+QUICK = ["envs=8", "env.episode_length=50", "algo.windows_per_iter=1", "algo.worker_hidden=[32,32]",
+         "algo.manager_hidden=[16]", "algo.num_minibatches=2", "checkpoint_every=1000"]
+
+
+def main(argv=None):
+  p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+  p.add_argument("--seeds", type=int, default=4)
+  p.add_argument("--first-seed", type=int, default=0, help="seeds are first-seed .. first-seed + seeds - 1")
+  p.add_argument("--steps", type=int, default=None, help="env steps per seed (default: the preset's total_steps)")
+  p.add_argument("--eval-episodes", type=int, default=1024)
+  p.add_argument("--parallel", type=int, default=1, help="cells run at once, each in its own process (GPU: they share the card)")
+  p.add_argument("--only", nargs="+", choices=list(CELLS), help="run only these cells (klimek brings its skills)")
+  p.add_argument("--quick", action="store_true", help="tiny sizes for a CPU smoke run")
+  p.add_argument("--out", default="runs/pick_place")
+  p.add_argument("overrides", nargs="*", help="extra config overrides for every cell, e.g. envs=512")
+  args = p.parse_args(argv)
+  if args.quick:
+    args.seeds, args.steps, args.eval_episodes = 2, 1600, 4
+  check_counts(args)
+  extra = (QUICK if args.quick else []) + args.overrides
+  if args.steps is None:
+    from hrl_mjx.train import compose
+
+    args.steps = int(compose(PRESET + extra).total_steps)
+  only = set(args.only or CELLS) | (set(SKILL_CELLS) if args.only and "klimek" in args.only else set())
+  share = {name: args.steps // KLIMEK_PARTS if name in KLIMEK_CELLS else args.steps for name in CELLS}
+  cells = [(name, o + [f"total_steps={share[name]}"]) for name, o in CELLS.items() if name in only]
+  rows = run_cells(cells, extra, args.seeds, args.eval_episodes, args.out, args.parallel, args.first_seed)
+  for r in rows:
+    r["train_incl_compile_s"] = round(r["compile_s"] + r["train_s"], 1)
+  meta = {"steps": args.steps, "overrides": args.overrides, "eval_episodes": args.eval_episodes, "parallel": args.parallel}
+  path = report("pick_place", rows, os.path.join(args.out, "summary.json"), quick=args.quick, **meta)
+  if not (args.quick or args.only):  # a part of the table does not replace the whole table's file
+    report("pick_place", rows, None, **meta)
+  return rows, path
+
+
+if __name__ == "__main__":
+  main()
