@@ -9,18 +9,20 @@ OmegaConf checks each value's type against the dataclass (a bool takes true/fals
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 import re
 import sys
+import threading
 import typing
 from typing import Any, Optional
 
 from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, OmegaConf
-from omegaconf.errors import InterpolationResolutionError, OmegaConfBaseException
+from omegaconf.errors import InterpolationResolutionError, MissingMandatoryValue, OmegaConfBaseException
 
 from hrl_mjx import tasks
-from hrl_mjx.config import ConfigError, LaunchConfig, TrainConfig
+from hrl_mjx.config import ConfigError, LaunchConfig, TrainConfig, is_int, is_number
 
 CONFIG_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "configs")  # shipped inside the package
 DEFAULT_TASK = "grasp"
@@ -273,7 +275,11 @@ def unknown_override(base: DictConfig, argv: list[str]) -> str | None:
     key = arg.split("=", 1)[0]
     if key.startswith(("+", "~", "hydra")) or key in GROUPS:
       continue
-    if OmegaConf.select(base, key, default=_MISSING) is _MISSING:
+    try:
+      absent = OmegaConf.select(base, key, default=_MISSING, throw_on_missing=True) is _MISSING
+    except MissingMandatoryValue:  # a key whose value the command line must give (???)
+      absent = False
+    if absent:
       parent = key.rsplit(".", 1)[0] if "." in key else None
       node = OmegaConf.select(base, parent) if parent else base
       allowed = ", ".join(sorted(str(k) for k in node)) if isinstance(node, DictConfig) else "none"
@@ -287,3 +293,96 @@ def fail(error: Exception | str, code: int) -> None:
   print(f"error: {error}", file=sys.stderr, flush=True)
   sys.stdout.flush()
   os._exit(code)
+
+
+# --- the other entry points' keys (evaluate, render) --------------------------------------------------
+
+GL_BACKENDS = ("egl", "osmesa", "glfw")  # the OpenGL backends MUJOCO_GL names (MuJoCo reads it once, when imported)
+
+
+def register_keys(name: str, keys: type) -> None:
+  """Hydra's config `name`: the defaults of `keys`, the dataclass of an entry point's keys, stored untyped, so
+  that the entry point's checker judges each value the command line gives as it judges the Python API's."""
+  ConfigStore.instance().store(name=name, node=OmegaConf.create({f.name: f.default for f in dataclasses.fields(keys)}))
+
+
+def check_command(argv: list[str], config_name: str, check) -> None:
+  """Check an entry point's command line before Hydra starts: UsageError for a key that config `config_name` lacks,
+  bad override syntax, an interpolation that does not resolve, or a value that `check` (the entry point's checker,
+  given the composed values, a required key left out as "???") refuses; each job of a multirun is checked."""
+  from hydra.core.override_parser.overrides_parser import OverridesParser
+
+  overrides = [a for a in argv if "=" in a and not a.startswith(("-", "hydra"))]
+  parser = OverridesParser.create()
+  for override in overrides:
+    try:
+      parser.parse_override(override)
+    except Exception as e:  # Hydra's OverrideParseException
+      raise UsageError(f"{override.split('=', 1)[0]}: {override!r} is no valid override ({one_line(e)})") from None
+  jobs = multirun_jobs(overrides) if any(a in ("-m", "--multirun") for a in argv) else [overrides]
+  for i, job in enumerate(jobs):
+    try:
+      cfg = compose(job, config_name)
+    except UsageError as e:  # an unknown key: Hydra's message is six lines, unknown_override's one
+      raise UsageError(unknown_override(compose([], config_name), job) or str(e)) from None
+    try:
+      check(OmegaConf.to_container(cfg, resolve=True, throw_on_missing=False))
+    except OmegaConfBaseException as e:
+      raise UsageError(one_line(e)) from None
+    except UsageError as e:
+      raise UsageError(f"{e} (multirun job {i}: {' '.join(job)})" if len(jobs) > 1 else str(e)) from None
+
+
+def _allowed(kind) -> tuple[str, Any]:
+  """(what the annotation `kind` allows, in words; the test of a value)."""
+  args = typing.get_args(kind)
+  if typing.get_origin(kind) is typing.Literal:
+    return "one of " + ", ".join(map(str, args)), lambda v: any(type(v) is type(a) and v == a for a in args)
+  if type(None) in args:  # Optional[X]
+    words, ok = _allowed(next(a for a in args if a is not type(None)))
+    return f"{words} or null", lambda v: v is None or ok(v)
+  return {int: ("an integer", is_int), float: ("a finite number", lambda v: is_number(v) and math.isfinite(v)),
+          bool: ("true or false", lambda v: isinstance(v, bool)),
+          str: ("a non-empty string", lambda v: isinstance(v, str) and v != "")}[kind]
+
+
+def check_types(keys) -> None:
+  """UsageError naming the first field of the dataclass instance `keys` whose value its annotation refuses, read
+  strictly (a bool is no integer, "3" no number): int, float (finite; an int too), bool, str (not empty), a
+  Literal's values, and Optional of those."""
+  hints = typing.get_type_hints(type(keys))
+  for f in dataclasses.fields(keys):
+    words, ok = _allowed(hints[f.name])
+    if not ok(getattr(keys, f.name)):
+      raise UsageError(f"{f.name}={getattr(keys, f.name)!r} is invalid: must be {words}")
+
+
+def check_mujoco_gl() -> None:
+  """Import MuJoCo, which reads MUJOCO_GL then: UsageError naming the variable where MuJoCo refuses its value."""
+  try:
+    import mujoco  # noqa: F401
+  except RuntimeError as e:
+    if "MUJOCO_GL" not in str(e):
+      raise
+    raise UsageError(f"MUJOCO_GL={os.environ.get('MUJOCO_GL')!r} is invalid: must be one of {', '.join(GL_BACKENDS)}, "
+                     "or unset (import hrl_mjx then picks one)") from None
+
+
+class _MainThreadStderr:
+  """A stderr that drops what threads other than the main one write."""
+
+  def __init__(self, stream):
+    self._stream = stream
+
+  def write(self, text):
+    return self._stream.write(text) if threading.current_thread() is threading.main_thread() else len(text)
+
+  def __getattr__(self, name):
+    return getattr(self._stream, name)
+
+
+def mute_other_threads() -> None:
+  """Keep stderr for the main thread (a command's one-line errors): after a failed orbax read, tensorstore's
+  callbacks on other threads can print tracebacks of their own ('Event loop is closed')."""
+  if not isinstance(sys.stderr, _MainThreadStderr):
+    sys.stderr = _MainThreadStderr(sys.stderr)

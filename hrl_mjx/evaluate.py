@@ -10,16 +10,67 @@ the best checkpoint. Each kind has its own folder: eval/, eval_sampled/, eval_be
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import sys
+from typing import Literal, Mapping, Optional
 
 import hydra
-from omegaconf import DictConfig
+from omegaconf import MISSING, DictConfig
 
-from hrl_mjx.cli import CONFIG_DIR, UsageError
-from hrl_mjx.config import is_int
-from hrl_mjx.runs import check_run, load_run, run_configs  # noqa: F401 (run_configs: for the benchmarks)
+from hrl_mjx.cli import (CONFIG_DIR, UsageError, check_command, check_mujoco_gl, check_types, fail, mute_other_threads,
+                         register_keys)
+from hrl_mjx.runs import check_checkpoint, check_out_dir, check_run, load_run, run_configs
+
+MAX_EPISODES = 65536  # the most episodes of one evaluation, which runs them all at once on one device
+
+
+@dataclasses.dataclass(frozen=True)
+class EvalKeys:
+  """The keys of `python -m hrl_mjx.evaluate` and their defaults (Hydra's config evaluate_keys); `check_args`
+  judges them."""
+
+  run_dir: str = MISSING  # a training run folder (holds config.yaml and checkpoints/)
+  # Episodes, all run in parallel from fresh random object positions: deterministic unless sample=true.
+  episodes: int = 16
+  seed: int = 12345  # PRNG seed of the resets (and, with sample=true, of the actions); apart from training seeds
+  checkpoint: Literal["latest", "best"] = "latest"  # best writes RUN_DIR/eval_best/
+  # true: the actions drawn from the policies as in training, not their means (writes RUN_DIR/eval_sampled/, or
+  # eval_best_sampled/).
+  sample: bool = False
+  # The share of episodes starting near the object: 0 the paper's home starts (whatever the run trained on), null as
+  # in training.
+  near_start: Optional[float] = 0.0
+
+
+register_keys("evaluate_keys", EvalKeys)
+
+
+def check_args(values: Mapping) -> EvalKeys:
+  """The evaluation's keys from `values` (EvalKeys' fields; those left out keep their defaults), every one checked
+  before anything is built: UsageError naming the first bad key, its value and what is allowed. Reads the run's
+  config.yaml and its checkpoint (read-only); compiles and writes nothing."""
+  known = [f.name for f in dataclasses.fields(EvalKeys)]
+  unknown = sorted(str(k) for k in set(values) - set(known))
+  if unknown:
+    raise UsageError(f"unknown key {unknown[0]!r}: allowed keys are {', '.join(sorted(known))}")
+  keys = EvalKeys(**values)
+  if keys.run_dir == MISSING:
+    raise UsageError("run_dir is missing: pass run_dir=RUN_DIR, a training run folder")
+  check_types(keys)
+  if not 1 <= keys.episodes <= MAX_EPISODES:
+    raise UsageError(f"episodes={keys.episodes!r} is invalid: must be an integer in [1, {MAX_EPISODES}]")
+  if not 0 <= keys.seed < 2**63:
+    raise UsageError(f"seed={keys.seed!r} is invalid: must be an integer in [0, 2**63 - 1]")
+  if keys.near_start is not None and not 0 <= keys.near_start <= 1:
+    raise UsageError(f"near_start={keys.near_start!r} is invalid: must be a number in [0, 1] or null (as in training)")
+  check_mujoco_gl()
+  check_run(keys.run_dir, keys.checkpoint)
+  run_configs(keys.run_dir, keys.checkpoint, keys.near_start)
+  check_out_dir("run_dir", os.path.join(keys.run_dir, eval_folder(keys.checkpoint, keys.sample)))
+  check_checkpoint(keys.run_dir, keys.checkpoint)
+  return keys
 
 
 def enclosed_steps(info: dict, enclosed_width: float):
@@ -97,13 +148,8 @@ def evaluate(run_dir: str, episodes: int = 16, seed: int = 12345, checkpoint: st
   """Run `episodes` deterministic episodes of the run's policy; returns (and writes) the summary.
   near_start: see load_run (default: every episode from the paper's home start).
   sample=True draws the actions from the policies instead (as in training). Writes RUN_DIR/<eval_folder>/."""
-  if not is_int(episodes) or episodes <= 0:
-    raise UsageError(f"episodes={episodes!r} is invalid: must be an integer > 0")
-  if not is_int(seed) or seed < 0:
-    raise UsageError(f"seed={seed!r} is invalid: must be an integer >= 0")
-  if not isinstance(sample, bool):
-    raise UsageError(f"sample={sample!r} is invalid: must be true or false")
-  check_run(run_dir, checkpoint)
+  check_args({"run_dir": run_dir, "episodes": episodes, "seed": seed, "checkpoint": checkpoint,
+              "near_start": near_start, "sample": sample})
 
   import jax
   import jax.numpy as jnp
@@ -126,13 +172,23 @@ def evaluate(run_dir: str, episodes: int = 16, seed: int = 12345, checkpoint: st
   return summary
 
 
+def prevalidate(argv: list[str]) -> None:
+  """Check the whole command line (each job of a multirun) before Hydra starts: a bad key or value is one line
+  and exit code 2, and nothing is written."""
+  try:
+    check_command(argv, "evaluate", check_args)
+  except UsageError as e:
+    fail(e, 2)
+
+
 @hydra.main(config_path=CONFIG_DIR, config_name="evaluate", version_base=None)
 def main(cfg: DictConfig) -> None:
+  from hrl_mjx.checkpoint import CheckpointError
+
   try:
     s = evaluate(cfg.run_dir, cfg.episodes, cfg.seed, cfg.checkpoint, cfg.near_start, cfg.sample)
-  except UsageError as e:
-    print(f"error: {e}", file=sys.stderr)
-    sys.exit(2)
+  except (UsageError, CheckpointError) as e:  # CheckpointError: a checkpoint of another config than config.yaml's
+    fail(e, 2)
   kind = "sampled" if s["sampled"] else "deterministic"
   print(f"{s['episodes']} {kind} episodes of {s['run_dir']} (step {s['step']}):")
   print(f"  reached {s['reached_rate']:.1%}  grasped {s['grasped_rate']:.1%}  lifted {s['lifted_rate']:.1%}"
@@ -146,4 +202,6 @@ def main(cfg: DictConfig) -> None:
 
 
 if __name__ == "__main__":
+  mute_other_threads()
+  prevalidate(sys.argv[1:])
   main()

@@ -22,7 +22,9 @@ from typing import Union
 
 import numpy as np
 
-from hrl_mjx.runs import pays_alpha  # noqa: F401 (re-exported: the benchmarks read it here)
+from hrl_mjx.cli import UsageError
+from hrl_mjx.config import is_number
+from hrl_mjx.runs import check_out_dir, pays_alpha, read_config  # pays_alpha: re-exported, the benchmarks read it here
 
 try:
   from matplotlib import colormaps
@@ -46,13 +48,51 @@ UNUSED_KEYS = {"flat": {"manager_reward", "manager_action", "manager_lr", "alpha
                "hierarchical": {"flat_reward", "flat_alpha", "flat_alpha_schedule", "flat_subtask"}}
 
 
-def read_metrics(run_dir) -> dict[str, np.ndarray]:
-  """RUN_DIR/metrics.csv as columns of floats (NaN where an iteration finished no episode)."""
-  with open(os.path.join(run_dir, "metrics.csv")) as f:
-    rows = list(csv.DictReader(f))
+EPISODE_ALPHA = ("episode_alpha_mean", "episode_alpha_start", "episode_alpha_end")
+ALPHA_TRACE = os.path.join("eval", "alpha_trace.csv")
+
+
+def _refuse(run_dir, name: str, why: str):
+  raise UsageError(f"RUN_DIR={os.fspath(run_dir)!r} is invalid: its {name} {why}")
+
+
+def read_table(run_dir, name: str, needs: tuple[str, ...] = ()) -> dict[str, np.ndarray]:
+  """RUN_DIR/<name>, a CSV file with a header row, as columns of floats (NaN where a cell is empty), in the header's
+  order; UsageError naming the run and the file where it is no text, has no header or no rows, a row of another
+  length than the header's, a cell that is no number, or lacks a column of `needs`."""
+  try:
+    with open(os.path.join(run_dir, name), newline="") as f:
+      reader = csv.reader(f)
+      header = next(reader, [])
+      rows = [(reader.line_num, row) for row in reader if row]
+  except UnicodeDecodeError:
+    _refuse(run_dir, name, "is not text")
+  except (OSError, csv.Error) as e:
+    _refuse(run_dir, name, f"cannot be read ({type(e).__name__}: {e})")
+  if not header:
+    _refuse(run_dir, name, "is empty: it has no header")
   if not rows:
-    raise ValueError(f"{os.path.join(run_dir, 'metrics.csv')} holds no rows")
-  return {k: np.array([float(r[k]) if r[k] not in ("", None) else np.nan for r in rows]) for k in rows[0]}
+    _refuse(run_dir, name, "has a header and no rows")
+  missing = [k for k in needs if k not in header]
+  if missing:
+    shown = ", ".join(header[:12]) + (", ..." if len(header) > 12 else "")
+    _refuse(run_dir, name, f"has no column {missing[0]!r} (it has {shown})")
+  columns = [[] for _ in header]
+  for line, row in rows:
+    if len(row) != len(header):
+      _refuse(run_dir, name, f"line {line} has {len(row)} fields, its header {len(header)}")
+    for key, column, cell in zip(header, columns, row):
+      try:
+        column.append(float(cell) if cell.strip() else np.nan)
+      except ValueError:
+        _refuse(run_dir, name, f"line {line}: {cell[:40]!r} in column {key!r} is no number")
+  return {k: np.array(c) for k, c in zip(header, columns)}
+
+
+def read_metrics(run_dir, needs: tuple[str, ...] = ()) -> dict[str, np.ndarray]:
+  """RUN_DIR/metrics.csv as columns of floats (NaN where an iteration finished no episode); UsageError (a ValueError)
+  naming the run where the file is missing, malformed or lacks a column of `needs`."""
+  return read_table(run_dir, "metrics.csv", needs)
 
 
 def tail_mean(metrics: dict[str, np.ndarray], key: str, last_frac: float = 0.25) -> float:
@@ -74,12 +114,12 @@ def tail_mean(metrics: dict[str, np.ndarray], key: str, last_frac: float = 0.25)
 
 def read_alpha_trace(run_dir, episode: int | None = None) -> tuple[np.ndarray, np.ndarray]:
   """(t, alpha) of one episode of RUN_DIR/eval/alpha_trace.csv (written by hrl_mjx.evaluate); the last by default."""
-  with open(os.path.join(run_dir, "eval", "alpha_trace.csv")) as f:
-    rows = [(int(r["episode"]), int(r["t"]), float(r["alpha"])) for r in csv.DictReader(f)]
-  episode = max(e for e, _, _ in rows) if episode is None else episode
-  picked = sorted((t, a) for e, t, a in rows if e == episode)
+  trace = read_table(run_dir, ALPHA_TRACE, ("episode", "t", "alpha"))
+  episodes = trace["episode"]
+  episode = int(np.nanmax(episodes)) if episode is None else episode
+  picked = sorted(zip(trace["t"][episodes == episode], trace["alpha"][episodes == episode]))
   if not picked:
-    raise ValueError(f"{run_dir}: eval/alpha_trace.csv has no episode {episode}")
+    _refuse(run_dir, ALPHA_TRACE, f"has no episode {episode}")
   t, alpha = np.array(picked).T
   return t.astype(int), alpha
 
@@ -87,13 +127,15 @@ def read_alpha_trace(run_dir, episode: int | None = None) -> tuple[np.ndarray, n
 def read_alpha_mean(run_dir) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
   """(t, mean, sd) of alpha over RUN_DIR's evaluation episodes at each step: eval/alpha_mean.csv where
   hrl_mjx.evaluate wrote one, else the mean over the episodes that eval/alpha_trace.csv keeps."""
-  path = os.path.join(run_dir, "eval", "alpha_mean.csv")
-  if os.path.isfile(path):
-    t, mean, sd = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2).T
-    return t.astype(int), mean, sd
-  a = np.loadtxt(os.path.join(run_dir, "eval", "alpha_trace.csv"), delimiter=",", skiprows=1, ndmin=2)
-  episodes = len(np.unique(a[:, 0]))  # every episode has the same steps: sort by (episode, t), one row each
-  alpha = a[np.lexsort((a[:, 1], a[:, 0])), 2].reshape(episodes, -1)
+  name = os.path.join("eval", "alpha_mean.csv")
+  if os.path.isfile(os.path.join(run_dir, name)):
+    m = read_table(run_dir, name, ("t", "alpha_mean", "alpha_sd"))
+    return m["t"].astype(int), m["alpha_mean"], m["alpha_sd"]
+  a = read_table(run_dir, ALPHA_TRACE, ("episode", "t", "alpha"))
+  episodes = len(np.unique(a["episode"]))  # every episode has the same steps: sort by (episode, t), one row each
+  if a["alpha"].size % episodes:
+    _refuse(run_dir, ALPHA_TRACE, "holds episodes of different lengths")
+  alpha = a["alpha"][np.lexsort((a["t"], a["episode"]))].reshape(episodes, -1)
   return np.arange(alpha.shape[1]), alpha.mean(0), alpha.std(0)
 
 
@@ -128,7 +170,8 @@ def config_labels(runs: list[str]) -> list[str]:
   cfgs = []
   for run in runs:
     path = os.path.join(run, "config.yaml")
-    cfgs.append(flat(OmegaConf.to_container(OmegaConf.load(path), resolve=True)) if os.path.isfile(path) else {})
+    saved = read_config(run, "RUN_DIR") if os.path.isfile(path) else None  # saved resolved: nothing to resolve
+    cfgs.append(flat(OmegaConf.to_container(saved)) if saved is not None else {})
   # A key that some configs lack (written before the key existed) does not tell runs apart.
   keys = sorted(set.intersection(*(set(c) for c in cfgs)) - LABEL_SKIP) if cfgs else []
   differ = [k for k in keys if len({repr(c[k]) for c in cfgs}) > 1]
@@ -159,7 +202,10 @@ def seed_curve(runs: list, y: str, x: str = "episodes", band: str = "minmax"):
     raise ValueError(f"band={band!r} is invalid: must be one of {', '.join(BANDS)}")
   curves = []
   for run in runs:
-    m = run if isinstance(run, dict) else read_metrics(run)
+    m = run if isinstance(run, dict) else read_metrics(run, (x, y))
+    lacking = [k for k in (x, y) if k not in m]
+    if lacking:
+      raise UsageError(f"a run's metrics have no column {lacking[0]!r} (seed_curve draws {y} over {x})")
     ok = np.isfinite(m[y]) & np.isfinite(m[x])
     if ok.any():
       curves.append((m[x][ok], m[y][ok]))
@@ -191,9 +237,14 @@ def _finish(fig, ax, out, legend):
   if legend:
     ax.legend(fontsize="small")
   if out is not None:
-    os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
-    fig.savefig(out, dpi=120)
+    save(fig, out)
   return fig
+
+
+def save(fig, out) -> None:
+  """The figure as a PNG at `out`, its folder made if need be."""
+  os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
+  fig.savefig(out, dpi=120)
 
 
 def plot_return(runs: Runs, out=None, band: str = "minmax", ax=None, title: str = "Total reward per episode") -> Figure:
@@ -223,8 +274,14 @@ def plot_alpha_training(runs: Runs, out=None, ax=None, title: str = "Manager's a
   groups = {label: paid for label, members in _groups(runs).items() if (paid := [r for r in members if pays_alpha(r)])}
   ends = False
   for label, members in groups.items():
-    n, members = len(members), [read_metrics(r) for r in members]
-    if all("episode_alpha_mean" in m for m in members):
+    metrics = {run: read_metrics(run) for run in members}
+    per_episode = all("episode_alpha_mean" in m for m in metrics.values())
+    for run, m in metrics.items():
+      lacking = [k for k in ("episodes", *(EPISODE_ALPHA if per_episode else ("alpha_mean", "alpha_std"))) if k not in m]
+      if lacking:
+        _refuse(run, "metrics.csv", f"has no column {lacking[0]!r}, which the alpha figure draws")
+    n, members = len(metrics), list(metrics.values())
+    if per_episode:
       x, mean, lo, hi = seed_curve(members, "episode_alpha_mean")
       line, = ax.plot(x, mean, label=label or "episode mean")
       if n > 1:
@@ -250,10 +307,8 @@ def plot_alpha_training(runs: Runs, out=None, ax=None, title: str = "Manager's a
 
 def _seed(run: str) -> str:
   """The seed in run/config.yaml, else the folder's name (a multirun's job number)."""
-  from omegaconf import OmegaConf
-
   path = os.path.join(run, "config.yaml")
-  seed = OmegaConf.load(path).get("seed") if os.path.isfile(path) else None
+  seed = read_config(run, "RUN_DIR").get("seed") if os.path.isfile(path) else None
   return str(seed) if seed is not None else os.path.basename(os.path.normpath(run))
 
 
@@ -305,8 +360,7 @@ def plot_alpha_eval_mean(runs: Runs, out=None, ax=None,
 def weight_names(run_dir) -> list[str]:
   """The sub-tasks whose weights a run logs (its metrics' weight_<name> columns): in the task's order where an
   evaluation wrote it (eval/weights_mean.csv), else in the metrics' (alphabetical)."""
-  with open(os.path.join(run_dir, "metrics.csv")) as f:
-    logged = [k[len("weight_"):] for k in next(csv.reader(f), []) if k.startswith("weight_")]
+  logged = [k[len("weight_"):] for k in read_metrics(run_dir) if k.startswith("weight_")]
   if has_weights_mean(run_dir):
     ordered = list(read_weights_mean(run_dir)[1])
     if sorted(ordered) == sorted(logged):
@@ -321,7 +375,7 @@ def plot_weights_training(runs: Runs, out=None, ax=None, title: str = "The manag
   drawn = 0
   for label, members in _groups(runs).items():
     names = weight_names(members[0])
-    metrics = [read_metrics(r) for r in members]
+    metrics = [read_metrics(r, ("episodes", *(f"weight_{n}" for n in names))) for r in members]
     for name in names:
       x, mean, lo, hi = seed_curve(metrics, f"weight_{name}")
       line, = ax.plot(x, mean, label=" ".join(s for s in (label, name) if s))
@@ -338,11 +392,13 @@ def plot_weights_training(runs: Runs, out=None, ax=None, title: str = "The manag
 def read_weights_mean(run_dir) -> tuple[np.ndarray, dict[str, tuple[np.ndarray, np.ndarray]]]:
   """(t, {name: (mean, sd)}) of each sub-task's weight over RUN_DIR's evaluation episodes at each step
   (eval/weights_mean.csv, written by hrl_mjx.evaluate)."""
-  with open(os.path.join(run_dir, "eval", "weights_mean.csv")) as f:
-    header = next(csv.reader(f))
-  data = np.loadtxt(os.path.join(run_dir, "eval", "weights_mean.csv"), delimiter=",", skiprows=1, ndmin=2)
-  names = [k[len("weight_"):-len("_mean")] for k in header if k.endswith("_mean")]
-  return data[:, 0].astype(int), {n: (data[:, 1 + 2 * i], data[:, 2 + 2 * i]) for i, n in enumerate(names)}
+  name = os.path.join("eval", "weights_mean.csv")
+  m = read_table(run_dir, name, ("t",))
+  names = [k[len("weight_"):-len("_mean")] for k in m if k.startswith("weight_") and k.endswith("_mean")]
+  lacking = [n for n in names if f"weight_{n}_sd" not in m]
+  if lacking:
+    _refuse(run_dir, name, f"has no column 'weight_{lacking[0]}_sd' beside its _mean")
+  return m["t"].astype(int), {n: (m[f"weight_{n}_mean"], m[f"weight_{n}_sd"]) for n in names}
 
 
 def has_weights_mean(run_dir) -> bool:
@@ -371,6 +427,23 @@ def plot_weights_eval_mean(runs: Runs, out=None, ax=None,
   return _finish(fig, ax, out, legend=True)
 
 
+def read_summary(run_dir) -> dict:
+  """RUN_DIR/eval/summary.json (written by hrl_mjx.evaluate); UsageError naming the run where it is no JSON object
+  with numbers for success_rate and episode_return."""
+  name = os.path.join("eval", "summary.json")
+  try:
+    with open(os.path.join(run_dir, name)) as f:
+      s = json.load(f)
+  except (OSError, ValueError) as e:  # ValueError: no JSON, or no text
+    _refuse(run_dir, name, f"cannot be read ({type(e).__name__}: {(str(e).splitlines() or [''])[0][:80]})")
+  if not isinstance(s, dict):
+    _refuse(run_dir, name, "holds no JSON object")
+  bad = next((k for k in ("success_rate", "episode_return") if not is_number(s.get(k))), None)
+  if bad:
+    _refuse(run_dir, name, f"has no number {bad}")
+  return s
+
+
 def summary_table(runs: Runs, last_frac: float = 0.25) -> list[dict]:
   """One row per setting: seeds, final episode return (`tail_mean` over the last `last_frac` of each run's
   env steps, then mean and std over seeds), final alpha_mean and success_rate (the same window), and the
@@ -383,15 +456,13 @@ def summary_table(runs: Runs, last_frac: float = 0.25) -> list[dict]:
     evals = {k: [] for k in ("eval_success_rate", "eval_episode_return")}
     env_steps = None
     for run in members:
-      m = read_metrics(run)
+      m = read_metrics(run, ("env_steps",))
       env_steps = int(m["env_steps"][-1]) if env_steps is None else env_steps
       for k in finals:
         col = "episode_alpha_mean" if k == "alpha_mean" and "episode_alpha_mean" in m else k
         finals[k].append(tail_mean(m, col, last_frac))
-      path = os.path.join(run, "eval", "summary.json")
-      if os.path.isfile(path):
-        with open(path) as f:
-          s = json.load(f)
+      if os.path.isfile(os.path.join(run, "eval", "summary.json")):
+        s = read_summary(run)
         evals["eval_success_rate"].append(s["success_rate"])
         evals["eval_episode_return"].append(s["episode_return"])
     row = {"setting": label, "runs": len(members), "env_steps": env_steps}
@@ -414,8 +485,29 @@ def format_table(rows: list[dict]) -> str:
   return "\n".join(lines)
 
 
+class _Parser(argparse.ArgumentParser):
+  """argparse with its errors as one line, as the other entry points give them (--help keeps the usage text)."""
+
+  def error(self, message):
+    print(f"error: {message}", file=sys.stderr)
+    raise SystemExit(2)
+
+
+def figures(runs: list[str], groups: Runs, band: str = "minmax") -> dict[str, Figure]:
+  """The CLI's figures by file name, drawn in memory: return and alpha over training, and what the runs hold of
+  the evaluation's alpha and of sub-task weights."""
+  drawn = {"return.png": plot_return(groups, band=band), "alpha_training.png": plot_alpha_training(groups)}
+  if any(has_alpha_trace(r) for r in runs):
+    drawn |= {"alpha_eval.png": plot_alpha_eval(groups), "alpha_eval_mean.png": plot_alpha_eval_mean(groups)}
+  if any(len(weight_names(r)) > 2 for r in runs):  # more than alpha and 1 - alpha: a line per sub-task
+    drawn["weights_training.png"] = plot_weights_training(groups)
+    if any(has_weights_mean(r) for r in runs):
+      drawn["weights_eval_mean.png"] = plot_weights_eval_mean(groups)
+  return drawn
+
+
 def main(argv: list[str] | None = None) -> int:
-  parser = argparse.ArgumentParser(prog="python -m hrl_mjx.plots", description=__doc__.split("\n\n")[0])
+  parser = _Parser(prog="python -m hrl_mjx.plots", description=__doc__.split("\n\n")[0])
   parser.add_argument("runs", nargs="+", metavar="RUN_DIR",
                       help="run folders (seeds of one setting), or multirun folders of runs (one setting each)")
   parser.add_argument("--out", help="folder for the PNGs (default: FIRST_RUN_DIR/plots)")
@@ -424,35 +516,31 @@ def main(argv: list[str] | None = None) -> int:
   args = parser.parse_args(argv)
   try:
     runs = expand_runs(args.runs)
-  except (FileNotFoundError, ValueError) as e:
+  except (OSError, ValueError) as e:
     print(f"error: RUN_DIR {e}", file=sys.stderr)
     return 2
   out = args.out or os.path.join(args.runs[0], "plots")
-  if os.path.exists(out) and not os.path.isdir(out):
-    print(f"error: --out {out!r} is a file, must be a folder", file=sys.stderr)
+  # Every input is read and every figure drawn before the first file is written: bad input leaves the disk as it was.
+  try:
+    check_out_dir("--out", out)
+    for run in runs:
+      if os.path.isfile(os.path.join(run, "config.yaml")):
+        read_config(run, "RUN_DIR")  # pays_alpha and the labels read it
+    if args.compare:
+      groups = dict(zip(config_labels(runs), runs))
+    elif len(args.runs) > 1 and not any(os.path.isfile(os.path.join(r, "metrics.csv")) for r in args.runs):
+      groups = dict(zip(folder_labels(args.runs), args.runs))  # several multirun folders: several settings
+    else:
+      groups = runs
+    drawn = figures(runs, groups, args.band)
+    table = format_table(summary_table(groups))
+  except (UsageError, OSError) as e:  # OSError: a file that cannot be read
+    print(f"error: {e}", file=sys.stderr)
     return 2
-  if args.compare:
-    groups = dict(zip(config_labels(runs), runs))
-  elif len(args.runs) > 1 and not any(os.path.isfile(os.path.join(r, "metrics.csv")) for r in args.runs):
-    groups = dict(zip(folder_labels(args.runs), args.runs))  # several multirun folders: several settings
-  else:
-    groups = runs
-  written = [os.path.join(out, "return.png"), os.path.join(out, "alpha_training.png")]
-  plot_return(groups, written[0], band=args.band)
-  plot_alpha_training(groups, written[1])
-  if any(has_alpha_trace(r) for r in runs):
-    written.append(os.path.join(out, "alpha_eval.png"))
-    plot_alpha_eval(groups, written[-1])
-    written.append(os.path.join(out, "alpha_eval_mean.png"))
-    plot_alpha_eval_mean(groups, written[-1])
-  if any(len(weight_names(r)) > 2 for r in runs):  # more than alpha and 1 - alpha: a line per sub-task
-    written.append(os.path.join(out, "weights_training.png"))
-    plot_weights_training(groups, written[-1])
-    if any(has_weights_mean(r) for r in runs):
-      written.append(os.path.join(out, "weights_eval_mean.png"))
-      plot_weights_eval_mean(groups, written[-1])
-  print(format_table(summary_table(groups)))
-  print("wrote " + ", ".join(written))
+  for name, fig in drawn.items():
+    save(fig, os.path.join(out, name))
+  print(table)
+  print("wrote " + ", ".join(os.path.join(out, name) for name in drawn))
   return 0
 
 

@@ -10,19 +10,49 @@ Headless OpenGL: see hrl_mjx/__init__.py (MUJOCO_GL) and the README's Rendering 
 from __future__ import annotations
 
 import copy
+import dataclasses
+import functools
 import os
 import sys
 import warnings
+from typing import Literal, Mapping, Optional
 
 import hydra
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import MISSING, DictConfig
 
-from hrl_mjx.cli import CONFIG_DIR, UsageError, enable_compilation_cache
-from hrl_mjx.config import is_int, is_number
-from hrl_mjx.runs import check_run, load_run
+from hrl_mjx import tasks
+from hrl_mjx.cli import (CONFIG_DIR, UsageError, check_command, check_mujoco_gl, check_types, enable_compilation_cache,
+                         fail, mute_other_threads, register_keys)
+from hrl_mjx.evaluate import MAX_EPISODES
+from hrl_mjx.runs import check_checkpoint, check_out_dir, check_run, load_run, saved_config
 from hrl_mjx.tasks.grasp import SCENE  # the grasp scene, whose cameras `camera=` names (no JAX imported)
 FREE_CAMERA = "free"  # MuJoCo's default free camera, looking at the whole model
 MAX_SIZE = 4096
+MAX_STRIP_PIXELS = 89_478_485  # Pillow's MAX_IMAGE_PIXELS: a larger filmstrip.png opens only with a warning
+
+
+@dataclasses.dataclass(frozen=True)
+class RenderKeys:
+  """The keys of `python -m hrl_mjx.render` and their defaults (Hydra's config render_keys); `check_args` judges
+  them."""
+
+  run_dir: Optional[str] = MISSING  # a training run folder (holds config.yaml and checkpoints/)
+  # Instead of run_dir: an .npz of recorded episodes (s_qpos, s_qvel, s_alpha [T, E, ...], trajectory()'s arrays, as
+  # benchmarks/gpu_setup.sh's save_traj writes them on a GPU machine), every episode drawn here without JAX.
+  traj: Optional[str] = None
+  episodes: int = 2  # deterministic episodes, one row each in the filmstrip, one after the other in the video
+  seed: int = 12345  # PRNG seed of the evaluation resets (the same default as evaluate: the same episodes)
+  checkpoint: Literal["latest", "best"] = "latest"
+  out: Optional[str] = None  # output folder; null: RUN_DIR/render (with traj: FILE_render/)
+  # Video frames per second, in (0, 1000]: one frame per control step, so 50 is real time at env.ctrl_dt=0.02.
+  fps: float = 50
+  width: int = 320  # frame width in pixels: even, at most MAX_SIZE
+  height: int = 240  # frame height in pixels: even, at most MAX_SIZE
+  camera: str = "front"  # a camera of the run's scene (arm_claw.xml: front) or free (MuJoCo's default view)
+  strip_frames: int = 8  # frames per episode in filmstrip.png, spread evenly from the first step to the last
+
+
+register_keys("render_keys", RenderKeys)
 
 
 class RenderError(RuntimeError):
@@ -33,34 +63,62 @@ def camera_names(model) -> list[str]:
   return [model.camera(i).name for i in range(model.ncam)]
 
 
-def check_args(run_dir: str | None, episodes: int, seed: int, checkpoint: str, fps: float, width: int, height: int,
-               camera: str, strip_frames: int, out: str | None) -> None:
-  """UsageError naming the first bad argument; reads only the run folder's listing (none for run_dir=None)
-  and the scene file."""
-  def positive_int(key, value, top=None):
-    if not is_int(value) or value <= 0 or (top and value > top):
-      raise UsageError(f"{key}={value!r} is invalid: must be an integer in [1, {top}]" if top else
-                       f"{key}={value!r} is invalid: must be an integer > 0")
-
-  positive_int("episodes", episodes)
-  positive_int("strip_frames", strip_frames)
-  if not is_int(seed) or seed < 0:
-    raise UsageError(f"seed={seed!r} is invalid: must be an integer >= 0")
-  for key, value in (("width", width), ("height", height)):
-    positive_int(key, value, MAX_SIZE)
-    if value % 2:  # H.264 with yuv420p needs even sizes
-      raise UsageError(f"{key}={value!r} is invalid: must be an even integer in [2, {MAX_SIZE}]")
-  if not is_number(fps) or not 0 < fps <= 1000:
-    raise UsageError(f"fps={fps!r} is invalid: must be a number in (0, 1000]")
-  if out is not None and os.path.exists(out) and not os.path.isdir(out):
-    raise UsageError(f"out={out!r} is invalid: it is a file, must be a folder (or not exist yet)")
-  if run_dir is not None:
-    check_run(run_dir, checkpoint)
+@functools.lru_cache(maxsize=8)
+def _scene(path: str) -> tuple[tuple[str, ...], int, int]:
+  """(cameras, nq, nv) of a scene file."""
   import mujoco
 
-  names = camera_names(mujoco.MjModel.from_xml_path(SCENE))
-  if camera not in names + [FREE_CAMERA]:
-    raise UsageError(f"camera={camera!r} is invalid: must be one of {', '.join(names + [FREE_CAMERA])}")
+  model = mujoco.MjModel.from_xml_path(path)
+  return tuple(camera_names(model)), model.nq, model.nv
+
+
+def check_args(values: Mapping) -> RenderKeys:
+  """The rendering's keys from `values` (RenderKeys' fields; those left out keep their defaults), every one checked
+  before anything is built: UsageError naming the first bad key, its value and what is allowed. Reads the run's
+  config.yaml and checkpoint (read-only), or the traj file, and the scene file; compiles and writes nothing."""
+  known = [f.name for f in dataclasses.fields(RenderKeys)]
+  unknown = sorted(str(k) for k in set(values) - set(known))
+  if unknown:
+    raise UsageError(f"unknown key {unknown[0]!r}: allowed keys are {', '.join(sorted(known))}")
+  keys = RenderKeys(**values)
+  if keys.traj is None and keys.run_dir == MISSING:
+    raise UsageError("run_dir is missing: pass run_dir=RUN_DIR, a training run folder (or traj=FILE.npz)")
+  if keys.traj is not None and keys.run_dir != MISSING:
+    raise UsageError("traj and run_dir are both given: pass one (traj draws recorded episodes, run_dir plays a run)")
+  check_types(keys)
+  if not 1 <= keys.episodes <= MAX_EPISODES:
+    raise UsageError(f"episodes={keys.episodes!r} is invalid: must be an integer in [1, {MAX_EPISODES}]")
+  if not 0 <= keys.seed < 2**63:
+    raise UsageError(f"seed={keys.seed!r} is invalid: must be an integer in [0, 2**63 - 1]")
+  for key in ("width", "height"):  # H.264 with yuv420p needs even sizes
+    if not (2 <= getattr(keys, key) <= MAX_SIZE and getattr(keys, key) % 2 == 0):
+      raise UsageError(f"{key}={getattr(keys, key)!r} is invalid: must be an even integer in [2, {MAX_SIZE}]")
+  if not 0 < keys.fps <= 1000:
+    raise UsageError(f"fps={keys.fps!r} is invalid: must be a number in (0, 1000]")
+  if keys.strip_frames < 1:
+    raise UsageError(f"strip_frames={keys.strip_frames!r} is invalid: must be an integer > 0")
+  check_mujoco_gl()
+  if keys.traj is not None:
+    cameras, nq, nv = _scene(SCENE)
+    length, episodes = load_traj(keys.traj, nq, nv)[0].shape[:2]
+    out = keys.out if keys.out is not None else os.path.splitext(keys.traj)[0] + "_render"
+  else:
+    check_run(keys.run_dir, keys.checkpoint)
+    _, env_cfg, task = saved_config(keys.run_dir)
+    cameras = _scene(tasks.get(task).scene or SCENE)[0]
+    length, episodes = getattr(env_cfg, "episode_length", keys.strip_frames), keys.episodes
+    out = keys.out if keys.out is not None else os.path.join(keys.run_dir, "render")
+  if keys.camera not in cameras + (FREE_CAMERA,):
+    raise UsageError(f"camera={keys.camera!r} is invalid: must be one of {', '.join(cameras + (FREE_CAMERA,))}")
+  pixels = min(keys.strip_frames, length) * keys.width * episodes * keys.height
+  if pixels > MAX_STRIP_PIXELS:
+    raise UsageError(f"strip_frames={keys.strip_frames}, width={keys.width}, episodes={episodes} and "
+                     f"height={keys.height} are invalid together: the filmstrip would have {pixels:,} pixels, at most "
+                     f"{MAX_STRIP_PIXELS:,}")
+  check_out_dir("out", out)
+  if keys.traj is None:
+    check_checkpoint(keys.run_dir, keys.checkpoint)
+  return keys
 
 
 def _renderer(model, width: int, height: int):
@@ -196,8 +254,9 @@ def render(run_dir: str, episodes: int = 2, seed: int = 12345, checkpoint: str =
   Frame t shows the state after step t (as in eval/alpha_trace.csv) and the alpha that step used, unless alpha
   pays nothing in the run (flat PPO on the task reward evaluates with a stand-in 0.5: runs.pays_alpha).
   """
+  check_args({"run_dir": run_dir, "episodes": episodes, "seed": seed, "checkpoint": checkpoint, "out": out, "fps": fps,
+              "width": width, "height": height, "camera": camera, "strip_frames": strip_frames})
   out = out if out is not None else os.path.join(run_dir, "render")
-  check_args(run_dir, episodes, seed, checkpoint, fps, width, height, camera, strip_frames, out)
   enable_compilation_cache()
 
   import mujoco
@@ -257,17 +316,21 @@ def load_traj(path: str, nq: int, nv: int):
   import numpy as np
 
   try:
-    with np.load(path) as z:
+    with np.load(path) as z:  # a .npy gives an array, no archive: `with` refuses it
       arrays = {k: np.asarray(z[k]) for k in TRAJ_KEYS if k in z.files}
-  except (OSError, ValueError) as e:
+  except Exception as e:  # a missing file, no zip (or a truncated one), pickled objects
     raise UsageError(f"traj={path!r} is invalid: not a readable .npz ({type(e).__name__})") from None
   missing = [k for k in TRAJ_KEYS if k not in arrays]
   if missing:
     raise UsageError(f"traj={path!r} is invalid: it has no {missing[0]} (needs {', '.join(TRAJ_KEYS)})")
   qpos, qvel, alpha = (arrays[k] for k in TRAJ_KEYS)
-  if qpos.ndim != 3 or qpos.shape[2] != nq or qvel.shape != qpos.shape[:2] + (nv,) or alpha.shape != qpos.shape[:2]:
+  if qpos.ndim != 3 or qpos.shape[2] != nq or qvel.shape != qpos.shape[:2] + (nv,) or alpha.shape != qpos.shape[:2] \
+      or 0 in qpos.shape:
     raise UsageError(f"traj={path!r} is invalid: s_qpos {qpos.shape}, s_qvel {qvel.shape}, s_alpha {alpha.shape}; "
-                     f"the scene needs [T, E, {nq}], [T, E, {nv}] and [T, E]")
+                     f"the scene needs [T, E, {nq}], [T, E, {nv}] and [T, E], T and E > 0")
+  bad = next((k for k, a in zip(TRAJ_KEYS, (qpos, qvel, alpha)) if a.dtype.kind not in "biuf"), None)
+  if bad:
+    raise UsageError(f"traj={path!r} is invalid: its {bad} holds {arrays[bad].dtype}, not numbers")
   return qpos, qvel, alpha
 
 
@@ -276,8 +339,9 @@ def render_traj(traj: str, out: str | None = None, fps: float = 50, width: int =
   """write_media of every episode in `traj`, an .npz of recorded episodes (s_qpos [T, E, nq], s_qvel [T, E, nv],
   s_alpha [T, E], as save_traj writes on a GPU machine), drawn with the scene file's model; out defaults to
   the file's name without .npz plus _render."""
+  check_args({"traj": traj, "out": out, "fps": fps, "width": width, "height": height, "camera": camera,
+              "strip_frames": strip_frames})
   out = out if out is not None else os.path.splitext(traj)[0] + "_render"
-  check_args(None, 1, 0, "latest", fps, width, height, camera, strip_frames, out)
   import mujoco
 
   model = mujoco.MjModel.from_xml_path(SCENE)
@@ -286,46 +350,38 @@ def render_traj(traj: str, out: str | None = None, fps: float = 50, width: int =
 
 
 def prevalidate(argv: list[str]) -> None:
-  """A mistyped key or bad override syntax: one line and exit code 2, before Hydra prints its own."""
-  from hydra import compose, initialize_config_dir
-
-  overrides = [a for a in argv if "=" in a and not a.startswith(("-", "hydra"))]
+  """Check the whole command line (each job of a multirun) before Hydra starts: a bad key or value is one line
+  and exit code 2, and nothing is written."""
   try:
-    with initialize_config_dir(config_dir=CONFIG_DIR, version_base=None):
-      base = compose("render")
-      for key in (o.split("=", 1)[0] for o in overrides):
-        if not key.startswith(("+", "~")) and key not in base.keys():  # `in base` is False for run_dir=???
-          raise UsageError(f"unknown key {key!r}: allowed keys are {', '.join(sorted(str(k) for k in base))}")
-      compose("render", overrides=overrides)
-  except Exception as e:
-    print(f"error: {str(e).strip().splitlines()[0]}", file=sys.stderr)
-    sys.exit(2)
+    check_command(argv, "render", check_args)
+  except UsageError as e:
+    fail(e, 2)
 
 
 @hydra.main(config_path=CONFIG_DIR, config_name="render", version_base=None)
 def main(cfg: DictConfig) -> None:
   try:
     if cfg.traj is not None:
-      if not OmegaConf.is_missing(cfg, "run_dir"):
-        raise UsageError("traj and run_dir are both given: pass one (traj draws recorded episodes, run_dir plays a run)")
       r = render_traj(cfg.traj, cfg.out, cfg.fps, cfg.width, cfg.height, cfg.camera, cfg.strip_frames)
       print(f"{r['frames']} frames ({r['frames'] // r['episode_length']} episodes of {r['episode_length']} steps from {cfg.traj}):")
       print(f"wrote {r['filmstrip']} and {r['video']}")
       return
-    if OmegaConf.is_missing(cfg, "run_dir"):
-      raise UsageError("run_dir is missing: pass run_dir=RUN_DIR, a training run folder (or traj=FILE.npz)")
-    r = render(cfg.run_dir, cfg.episodes, cfg.seed, cfg.checkpoint, cfg.out, cfg.fps, cfg.width, cfg.height,
-               cfg.camera, cfg.strip_frames)
+    from hrl_mjx.checkpoint import CheckpointError  # imports JAX, which traj= does without
+
+    try:
+      r = render(cfg.run_dir, cfg.episodes, cfg.seed, cfg.checkpoint, cfg.out, cfg.fps, cfg.width, cfg.height,
+                 cfg.camera, cfg.strip_frames)
+    except CheckpointError as e:  # a checkpoint of another config than config.yaml's
+      raise UsageError(str(e)) from None
   except UsageError as e:
-    print(f"error: {e}", file=sys.stderr)
-    sys.exit(2)
+    fail(e, 2)
   except RenderError as e:
-    print(f"error: {e}", file=sys.stderr)
-    sys.exit(1)
+    fail(e, 1)
   print(f"{r['frames']} frames ({cfg.episodes} episodes of {r['episode_length']} steps, checkpoint step {r['step']}):")
   print(f"wrote {r['filmstrip']} and {r['video']}")
 
 
 if __name__ == "__main__":
+  mute_other_threads()
   prevalidate(sys.argv[1:])
   main()

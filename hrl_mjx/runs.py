@@ -7,19 +7,24 @@ that the trainer takes.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import dataclasses
 import fcntl
 import functools
+import gc
+import logging
 import os
 import socket
 import sys
+import warnings
 
-from omegaconf import OmegaConf
+from omegaconf import DictConfig, OmegaConf
 
 from hrl_mjx.cli import UsageError, build_configs, enable_compilation_cache
 from hrl_mjx.config import is_number
 
+CHECKPOINTS = ("latest", "best")
 RUN_MARKERS = ("metrics.csv", "checkpoints", "config.yaml")  # a folder holding any of these holds a run
 LOCK = ".lock"  # RunLock's file in a run folder
 SAME_ENV = ("action_mode", "episode_length", "ctrl_dt", "sim_dt", "hand_step")  # what skills observe and do
@@ -29,27 +34,152 @@ def holds_run(path: str) -> bool:
   return os.path.isdir(path) and any(os.path.exists(os.path.join(path, m)) for m in RUN_MARKERS)
 
 
+def read_config(run_dir: str, key: str = "run_dir"):
+  """RUN_DIR/config.yaml, a mapping of keys; UsageError naming `key` where it is no YAML or no mapping."""
+  try:
+    cfg = OmegaConf.load(os.path.join(run_dir, "config.yaml"))
+  except Exception as e:  # yaml's errors, a file that is no text, or one that cannot be read
+    first = (str(e).strip().splitlines() or [""])[0][:120]
+    why = f"its config.yaml is not readable YAML ({type(e).__name__}: {first})"
+    raise UsageError(f"{key}={run_dir!r} is invalid: {why}") from None
+  if not isinstance(cfg, DictConfig):
+    raise UsageError(f"{key}={run_dir!r} is invalid: its config.yaml holds a list, not a mapping of keys")
+  return cfg
+
+
 def check_run(run_dir: str, checkpoint: str = "latest") -> None:
-  """UsageError unless `run_dir` holds a run with the named checkpoint (latest | best)."""
-  if checkpoint not in ("latest", "best"):
-    raise UsageError(f"checkpoint={checkpoint!r} is invalid: must be one of latest, best")
-  if not os.path.isfile(os.path.join(run_dir, "config.yaml")) or not os.path.isdir(
-      os.path.join(run_dir, "checkpoints", checkpoint)):
-    raise UsageError(f"run_dir={run_dir!r} is invalid: must be a run folder with config.yaml and checkpoints/{checkpoint}")
+  """UsageError unless `run_dir` holds a run with the named checkpoint (latest | best) and a config.yaml that is a
+  mapping; reads the folder's listing and config.yaml only."""
+  if checkpoint not in CHECKPOINTS:
+    raise UsageError(f"checkpoint={checkpoint!r} is invalid: must be one of {', '.join(CHECKPOINTS)}")
+  if not _is_path(run_dir):
+    why = "it is no path"
+  elif not os.path.exists(run_dir):
+    why = "it does not exist"
+  elif not os.path.isdir(run_dir):
+    why = "it is a file"
+  elif not os.path.isfile(os.path.join(run_dir, "config.yaml")):
+    why = "it holds no config.yaml"
+  elif not os.path.isdir(os.path.join(run_dir, "checkpoints", checkpoint)):
+    why = f"it holds no checkpoints/{checkpoint}"
+  elif not _steps(os.path.join(run_dir, "checkpoints", checkpoint)):
+    why = f"its checkpoints/{checkpoint} holds no checkpoint"
+  else:
+    read_config(run_dir)
+    return
+  raise UsageError(f"run_dir={run_dir!r} is invalid: must be a run folder with config.yaml and "
+                   f"checkpoints/{checkpoint} ({why})")
+
+
+def _is_path(value) -> bool:
+  """A non-empty string that the file system takes as a path: no NUL byte, encodable."""
+  if not isinstance(value, str) or not value or "\x00" in value:
+    return False
+  try:
+    os.fsencode(value)
+  except UnicodeEncodeError:
+    return False
+  return True
+
+
+def _steps(folder: str) -> list[int]:
+  """The steps of an orbax checkpoint folder: its numbered folders."""
+  try:
+    return sorted(int(d) for d in os.listdir(folder) if d.isdigit() and os.path.isdir(os.path.join(folder, d)))
+  except OSError:
+    return []
+
+
+@contextlib.contextmanager
+def _quiet():
+  """absl's and asyncio's logs, warnings and unraisable-exception reports silenced: orbax and tensorstore report
+  each damaged file they meet, the check says it once."""
+  import absl.logging
+
+  verbosity, asyncio_log, hook = absl.logging.get_verbosity(), logging.getLogger("asyncio"), sys.unraisablehook
+  level = asyncio_log.level
+  absl.logging.set_verbosity(absl.logging.FATAL)
+  asyncio_log.setLevel(logging.CRITICAL)
+  sys.unraisablehook = lambda unraisable: None
+  try:
+    with warnings.catch_warnings():
+      warnings.simplefilter("ignore")
+      yield
+  finally:
+    sys.unraisablehook = hook
+    asyncio_log.setLevel(level)
+    absl.logging.set_verbosity(verbosity)
+
+
+def check_checkpoint(run_dir: str, checkpoint: str = "latest") -> None:
+  """UsageError naming run_dir unless the run's checkpoint (latest | best) reads back whole: every array of it is
+  read onto the host as numpy, so that truncated or missing files show before anything is built or compiled.
+  Orbax opens the folder read-only: nothing is written."""
+  import jax
+  import numpy as np
+  import orbax.checkpoint as ocp
+
+  error = None
+  with _quiet():
+    step = mgr = None
+    try:
+      mgr = ocp.CheckpointManager(os.path.join(os.path.abspath(run_dir), "checkpoints", checkpoint),
+                                  item_handlers=ocp.StandardCheckpointHandler(),
+                                  options=ocp.CheckpointManagerOptions(read_only=True, create=False))
+      step = mgr.latest_step()
+      meta = mgr.item_metadata(step) if step is not None else None
+      if meta is None:
+        raise FileNotFoundError("no finished checkpoint with readable metadata")
+      mgr.restore(step, args=ocp.args.StandardRestore(jax.tree.map(lambda m: np.zeros(m.shape, m.dtype), meta.tree)))
+    except Exception as e:  # orbax and tensorstore raise several kinds for truncated, missing or foreign files
+      first = (str(e).strip().splitlines() or [""])[0][:160]
+      where = f"checkpoints/{checkpoint}" + (f"/{step}" if step is not None else "")
+      error = f"run_dir={run_dir!r} is invalid: its {where} cannot be loaded ({type(e).__name__}: {first})"
+    finally:
+      if mgr is not None:
+        mgr.close()
+    if error:  # a failed read leaves asyncio tasks that report their errors when collected: collect them here
+      gc.collect()
+  if error:  # raised here, not in the except clause: the exception it names must be garbage by now
+    raise UsageError(error)
+
+
+def check_out_dir(key: str, path: str) -> None:
+  """UsageError naming `key` unless `path` is a folder that can be written, or one that can be made: the nearest
+  folder above it that exists can be written and each name below it fits the file system. Nothing is made."""
+  def refuse(why):
+    raise UsageError(f"{key}={path!r} is invalid: must be a folder that can be written or made ({why})")
+
+  if not _is_path(path):
+    refuse("it is no path")
+  target = os.path.abspath(path)
+  top, missing = target, []
+  while not os.path.exists(top):
+    top, name = os.path.split(top)
+    missing.append(name)
+  if not os.path.isdir(top):
+    refuse("it is a file" if top == target else f"{top} is a file")
+  if not os.access(top, os.W_OK | os.X_OK):
+    refuse(f"{top} is read-only")
+  limit = os.pathconf(top, "PC_NAME_MAX")
+  if any(len(os.fsencode(name)) > limit for name in missing):
+    refuse(f"a name in it is longer than {limit} bytes")
 
 
 def saved_config(run_dir: str):
   """The run's config.yaml as (TrainConfig, task config, task name)."""
-  cfg = OmegaConf.load(os.path.join(run_dir, "config.yaml"))
-  train_cfg, env_cfg = build_configs(cfg)
+  cfg = read_config(run_dir)
+  try:
+    train_cfg, env_cfg = build_configs(cfg)
+  except UsageError as e:
+    raise UsageError(f"run_dir={run_dir!r} is invalid: its config.yaml says {e}") from None
   return train_cfg, env_cfg, cfg.get("task") or "grasp"
 
 
 def pays_alpha(run_dir) -> bool:
   """Whether the run in `run_dir` is paid with a blend of the sub-task rewards, so that its alpha means
   something: every run but flat PPO on the task reward, which logs (and evaluates with) a stand-in 0.5."""
-  path = os.path.join(run_dir, "config.yaml")
-  cfg = OmegaConf.load(path) if os.path.isfile(path) else {}
+  cfg = read_config(run_dir) if os.path.isfile(os.path.join(run_dir, "config.yaml")) else {}
   return not (cfg.get("mode") == "flat" and cfg.get("flat_reward") == "task")
 
 
