@@ -8,7 +8,6 @@ The persistent compilation cache is not used here (every row compiles from scrat
 (characters of the lowered module) shows how much program each stage adds.
 """
 
-import argparse
 import dataclasses
 import os
 import sys
@@ -17,7 +16,7 @@ import time
 import jax
 
 sys.path.insert(0, os.path.dirname(__file__))
-from common import report  # noqa: E402
+from common import ArgumentParser, check_out_file, flag_error, integer, refuse, report  # noqa: E402
 
 from hrl_mjx.config import TrainConfig  # noqa: E402
 from hrl_mjx.tasks.grasp import GraspEnv  # noqa: E402
@@ -34,15 +33,20 @@ def lower_and_compile(fn, *args) -> dict:
 
 
 def main(argv=None):
-  p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-  p.add_argument("--envs", type=int, default=64)
-  p.add_argument("--tau", type=int, default=20)
-  p.add_argument("--windows", type=int, default=4)
+  p = ArgumentParser(description=__doc__.splitlines()[0])
+  p.add_argument("--envs", type=integer(1), default=64)
+  p.add_argument("--tau", type=integer(1), default=20)
+  p.add_argument("--windows", type=integer(1), default=4)
   p.add_argument("--action-mode", default="joint", choices=["joint", "cartesian"])
-  p.add_argument("--out", default=None)
+  p.add_argument("--out", default=None, help="JSON path (default benchmarks/results/compile_breakdown_<platform>.json)")
   args = p.parse_args(argv)
-  env = GraspEnv(action_mode=args.action_mode)
   cfg = TrainConfig(envs=args.envs, tau=args.tau, windows_per_iter=args.windows, mode="flat")
+  try:
+    cfg.validate()
+  except ValueError as e:
+    refuse(flag_error(e, {"envs": "--envs", "tau": "--tau", "windows_per_iter": "--windows"}))
+  check_out_file(args.out)
+  env = GraspEnv(action_mode=args.action_mode)
   steps = args.tau * args.windows
   flat = make_trainer(env, cfg)
   state = jax.jit(flat.init)(jax.random.PRNGKey(0))

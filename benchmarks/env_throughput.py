@@ -4,14 +4,13 @@
     python benchmarks/env_throughput.py --envs 1024 4096 16384    # GPU
 """
 
-import argparse
 import os
 import sys
 
 import jax
 
 sys.path.insert(0, os.path.dirname(__file__))
-from common import report, timed  # noqa: E402
+from common import ArgumentParser, check_out_file, integer, report, timed  # noqa: E402
 
 from hrl_mjx.tasks.grasp import GraspEnv  # noqa: E402
 
@@ -46,11 +45,12 @@ def measure(env: GraspEnv, num_envs: int, steps: int, repeats: int = 2) -> dict:
 
 
 def main(argv=None):
-  p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-  p.add_argument("--envs", type=int, nargs="+", default=[16, 64, 256])
-  p.add_argument("--steps", type=int, default=100, help="scan length (control steps)")
+  p = ArgumentParser(description=__doc__.splitlines()[0])
+  p.add_argument("--envs", type=integer(1), nargs="+", default=[16, 64, 256])
+  p.add_argument("--steps", type=integer(1), default=100, help="scan length (control steps)")
   p.add_argument("--out", default=None, help="JSON path (default benchmarks/results/env_throughput_<platform>.json)")
   args = p.parse_args(argv)
+  check_out_file(args.out)
   env = GraspEnv()
   rows = []
   for n in args.envs:  # one row at a time, so a run cut by a time limit still shows what it measured

@@ -11,17 +11,18 @@ is the share of --grasp-envs envs in which the scripted grasp (hrl_mjx.tasks.gra
 lifted and held (`success`) after 200 control steps: a lever that breaks the physics shows there.
 """
 
-import argparse
+import dataclasses
 import os
 import sys
 
 import jax
 
 sys.path.insert(0, os.path.dirname(__file__))
-from common import report  # noqa: E402
+from common import ArgumentParser, check_out_file, integer, refuse, report  # noqa: E402
 from env_throughput import measure  # noqa: E402
 
 from hrl_mjx.tasks.grasp import GraspEnv  # noqa: E402
+from hrl_mjx.tasks.grasp.env import default_config  # noqa: E402
 from hrl_mjx.tasks.grasp.scripted import scripted_action  # noqa: E402
 
 VARIANTS = {
@@ -49,13 +50,19 @@ def scripted_success(env: GraspEnv, num_envs: int, steps: int = 200) -> float:
 
 
 def main(argv=None):
-  p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-  p.add_argument("--envs", type=int, default=64)
-  p.add_argument("--steps", type=int, default=100, help="scan length (control steps) of the timed rollout")
-  p.add_argument("--grasp-envs", type=int, default=16)
+  p = ArgumentParser(description=__doc__.splitlines()[0])
+  p.add_argument("--envs", type=integer(1), default=64)
+  p.add_argument("--steps", type=integer(1), default=100, help="scan length (control steps) of the timed rollout")
+  p.add_argument("--grasp-envs", type=integer(1), default=16)
   p.add_argument("--only", nargs="+", choices=list(VARIANTS), help="run only these variants")
   p.add_argument("--out", default=None, help="JSON path (default benchmarks/results/levers_<platform>.json)")
   args = p.parse_args(argv)
+  for name in args.only or VARIANTS:  # every variant's env keys, before the first is measured
+    try:
+      dataclasses.replace(default_config(), **VARIANTS[name])
+    except (TypeError, ValueError) as e:
+      refuse(f"variant {name}: {e}")
+  check_out_file(args.out)
   rows = []
   for name in args.only or VARIANTS:
     env = GraspEnv(**VARIANTS[name])

@@ -23,13 +23,12 @@ benchmarks/results/pick_place_<platform>.json.
 
 from __future__ import annotations
 
-import argparse
 import os
 import sys
 
 sys.path.insert(0, os.path.dirname(__file__))
-from common import report  # noqa: E402
-from tau_sweep import check_counts, run_cells  # noqa: E402
+from common import ArgumentParser, check_out_folder, fill_sizes, integer, report  # noqa: E402
+from tau_sweep import cell_config, check_seeds, run_cells, sweep_flags  # noqa: E402
 
 PRESET = ["experiment=pick_place"]
 FLAT_ON = ["mode=flat", "flat_reward=blended"]  # eq. 17 with fixed weights, or one sub-task's (flat_subtask)
@@ -49,30 +48,30 @@ QUICK = ["envs=8", "env.episode_length=50", "algo.windows_per_iter=1", "algo.wor
          "algo.manager_hidden=[16]", "algo.num_minibatches=2", "checkpoint_every=1000"]
 
 
+SIZES = {"seeds": 4, "steps": None, "eval_episodes": 1024}  # steps None: the preset's total_steps
+QUICK_SIZES = {"seeds": 2, "steps": 1600, "eval_episodes": 4}
+
+
 def main(argv=None):
-  p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-  p.add_argument("--seeds", type=int, default=4)
-  p.add_argument("--first-seed", type=int, default=0, help="seeds are first-seed .. first-seed + seeds - 1")
-  p.add_argument("--steps", type=int, default=None, help="env steps per seed (default: the preset's total_steps)")
-  p.add_argument("--eval-episodes", type=int, default=1024)
-  p.add_argument("--parallel", type=int, default=1, help="cells run at once, each in its own process (GPU: they share the card)")
+  p = ArgumentParser(description=__doc__.splitlines()[0])
+  p.add_argument("--steps", type=integer(KLIMEK_PARTS), help="env steps per seed, at least 4 (a quarter each for the "
+                 f"skills and the Klimek manager; default: the preset's total_steps, --quick {QUICK_SIZES['steps']})")
+  sweep_flags(p, "runs/pick_place", SIZES, QUICK_SIZES)
+  p.add_argument("--parallel", type=integer(1), default=1, help="cells run at once, each in its own process (GPU: they share the card)")
   p.add_argument("--only", nargs="+", choices=list(CELLS), help="run only these cells (klimek brings its skills)")
-  p.add_argument("--quick", action="store_true", help="tiny sizes for a CPU smoke run")
-  p.add_argument("--out", default="runs/pick_place")
   p.add_argument("overrides", nargs="*", help="extra config overrides for every cell, e.g. envs=512")
   args = p.parse_args(argv)
-  if args.quick:
-    args.seeds, args.steps, args.eval_episodes = 2, 1600, 4
-  check_counts(args)
+  fill_sizes(args, SIZES, QUICK_SIZES)
+  check_seeds(args)
+  check_out_folder(args.out)
   extra = (QUICK if args.quick else []) + args.overrides
   if args.steps is None:
-    from hrl_mjx.train import compose
-
-    args.steps = int(compose(PRESET + extra).total_steps)
+    args.steps = int(cell_config("hierarchical", PRESET + extra, build=False).total_steps)
   only = set(args.only or CELLS) | (set(SKILL_CELLS) if args.only and "klimek" in args.only else set())
   share = {name: args.steps // KLIMEK_PARTS if name in KLIMEK_CELLS else args.steps for name in CELLS}
   cells = [(name, o + [f"total_steps={share[name]}"]) for name, o in CELLS.items() if name in only]
-  rows = run_cells(cells, extra, args.seeds, args.eval_episodes, args.out, args.parallel, args.first_seed)
+  rows = run_cells(cells, extra, args.seeds, args.eval_episodes, args.out, args.parallel, args.first_seed,
+                   restart=args.restart)
   for r in rows:
     r["train_incl_compile_s"] = round(r["compile_s"] + r["train_s"], 1)
   meta = {"steps": args.steps, "overrides": args.overrides, "eval_episodes": args.eval_episodes, "parallel": args.parallel}

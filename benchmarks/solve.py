@@ -17,39 +17,38 @@ benchmarks/results/solve_<platform>.json.
 
 from __future__ import annotations
 
-import argparse
 import os
 import sys
 
 sys.path.insert(0, os.path.dirname(__file__))
-from common import report  # noqa: E402
-from tau_sweep import QUICK, check_counts, run_cells  # noqa: E402
+from common import ArgumentParser, check_out_folder, fill_sizes, integer, report  # noqa: E402
+from tau_sweep import QUICK, check_seeds, run_cells, sweep_flags  # noqa: E402
 
 CELLS = {
     "solve": ["experiment=solve"],
     "solve_bias": ["experiment=solve", "alpha_bias=0.5", "bias_after=100"],
     "solve_flat": ["experiment=solve", "mode=flat", "flat_reward=task"],
 }
+SIZES = {"seeds": 3, "steps": None, "eval_episodes": 1024}  # steps None: experiment=solve's total_steps
+QUICK_SIZES = {"seeds": 2, "steps": 1280, "eval_episodes": 8}
 
 
 def main(argv=None):
-  p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-  p.add_argument("--seeds", type=int, default=3)
-  p.add_argument("--first-seed", type=int, default=0, help="seeds are first-seed .. first-seed + seeds - 1")
-  p.add_argument("--steps", type=int, default=None, help="env steps per seed (default: experiment=solve's total_steps)")
-  p.add_argument("--eval-episodes", type=int, default=1024)
+  p = ArgumentParser(description=__doc__.splitlines()[0])
+  p.add_argument("--steps", type=integer(1), help="env steps per seed (default: experiment=solve's total_steps, "
+                 f"--quick {QUICK_SIZES['steps']})")
+  sweep_flags(p, "runs/solve_seeds", SIZES, QUICK_SIZES)
   p.add_argument("--only", nargs="+", choices=list(CELLS), help="run only these cells")
-  p.add_argument("--quick", action="store_true", help="tiny sizes for a CPU smoke run")
-  p.add_argument("--out", default="runs/solve_seeds")
   p.add_argument("overrides", nargs="*", help="extra config overrides for every cell, e.g. env.held_start=0")
   args = p.parse_args(argv)
-  if args.quick:
-    args.seeds, args.steps, args.eval_episodes = 2, 1280, 8
+  fill_sizes(args, SIZES, QUICK_SIZES)
+  check_seeds(args)
+  check_out_folder(args.out)
   quick = QUICK + ["bias_after=20"] if args.quick else []  # the bias inside the quick 40-step episodes
   extra = quick + args.overrides + ([f"total_steps={args.steps}"] if args.steps is not None else [])
   cells = [(name, o) for name, o in CELLS.items() if not args.only or name in args.only]
-  check_counts(args)
-  rows = run_cells(cells, extra, args.seeds, args.eval_episodes, args.out, first_seed=args.first_seed)
+  rows = run_cells(cells, extra, args.seeds, args.eval_episodes, args.out, first_seed=args.first_seed,
+                   restart=args.restart)
   for r in rows:
     r["train_incl_compile_s"] = round(r["compile_s"] + r["train_s"], 1)
   meta = {"steps": args.steps, "overrides": args.overrides, "eval_episodes": args.eval_episodes}

@@ -6,6 +6,7 @@
     python3 benchmarks/tau_sweep.py --seeds 3 --parallel 4        # GPU: four cells at once share the card
     python benchmarks/tau_sweep.py --seeds 3 --rollout 80 --no-baselines   # the fair tau comparison: 80-step rollouts at every tau
     python3 benchmarks/tau_sweep.py --steps 20000000 --chunk-steps 2000000 --out O   # run again to continue a cut sweep
+    python3 benchmarks/tau_sweep.py --seeds 4 --out O --restart   # O's cells trained again, at other settings
     python benchmarks/tau_sweep.py --summarize A B --out C        # one table over the seeds in sweeps A and B
     python3 benchmarks/tau_sweep.py --seeds 3 --merge-bias --no-baselines   # GPU: exp1 and exp2 of a tau as one program
 
@@ -32,13 +33,15 @@ import dataclasses
 import json
 import os
 import re
+import shutil
 import signal
 import subprocess
 import sys
 import time
 
 sys.path.insert(0, os.path.dirname(__file__))
-from common import report  # noqa: E402
+from common import (QUICK_HELP, ArgumentParser, check_out_folder, fill_sizes, integer, refuse, report,  # noqa: E402
+                    sizes_help)
 
 EXPERIMENTS = {"exp1": ["experiment=paper_exp1"], "exp2": ["experiment=paper_exp2"]}
 BASELINES = {
@@ -195,29 +198,117 @@ def train_in_chunks(trainer, states, chunk: int | None = None, partial: str | No
 
 
 def cell_settings(out: str, name: str, settings: dict):
-  """What OUT/<name> holds for a cell with these settings (overrides, seeds, eval episodes): None
-  (nothing: settings.json is written now), "partial" (the same cell, cut before its end: continue it)
-  or its finished row (cell.json). Exits with one line where the folder holds another cell's work, so
-  that a re-run of a sweep continues it and never overwrites it."""
+  """What OUT/<name> holds for a cell with these settings (overrides, seeds, eval episodes), read only: None
+  (nothing: write_settings writes them once every cell has passed), "partial" (the same cell, cut before its
+  end: continue it) or its finished row (cell.json). Refuses (one line, exit 2) a folder that holds another
+  cell's work, so that a re-run of a sweep continues it and never overwrites it, unless --restart."""
   folder = os.path.join(out, name)
   path = os.path.join(folder, "settings.json")
   if not os.path.exists(path):
     if os.path.isdir(folder) and os.listdir(folder):
-      sys.exit(f"error: {folder} holds a cell written without settings.json (an earlier version): pass another --out")
-    os.makedirs(folder, exist_ok=True)
-    with open(path, "w") as f:
-      json.dump(settings, f, indent=1)
+      refuse(f"{folder} holds a cell written without settings.json (an earlier version): pass --restart to "
+             f"discard it, or another --out")
     return None
   with open(path) as f:
     saved = json.load(f)
   if saved != settings:
     key = next(k for k in sorted(set(saved) | set(settings)) if saved.get(k) != settings.get(k))
-    sys.exit(f"error: {folder} holds cell {name} with {key}={saved.get(key)!r}, not {settings.get(key)!r}: "
-             f"pass the same settings to continue it, or another --out")
+    refuse(f"{folder} holds cell {name} with {key}={saved.get(key)!r}, not {settings.get(key)!r}: pass the same "
+           f"settings to continue it, --restart to discard the earlier sweep's cells, or another --out")
   if os.path.exists(os.path.join(folder, "cell.json")):
     with open(os.path.join(folder, "cell.json")) as f:
       return json.load(f)
   return "partial"
+
+
+def write_settings(out: str, name: str, settings: dict) -> None:
+  """OUT/<name>/settings.json: what a later run of the sweep must pass to continue the cell (cell_settings)."""
+  os.makedirs(os.path.join(out, name), exist_ok=True)
+  with open(os.path.join(out, name, "settings.json"), "w") as f:
+    json.dump(settings, f, indent=1)
+
+
+def discard(out: str, names: list[str]) -> None:
+  """--restart: remove the cells `names` of an earlier sweep in `out` (their folders and logs) and its summary.json;
+  the folder's other cells (the skills of an earlier sweep, say) stay."""
+  gone = [n for n in names if os.path.lexists(os.path.join(out, n))]
+  for name in gone:
+    shutil.rmtree(os.path.join(out, name))
+  logs = os.path.join(out, "logs")
+  for log in os.listdir(logs) if os.path.isdir(logs) else []:
+    if set(log.rsplit(".", 1)[0].split("+")) & set(names):
+      os.remove(os.path.join(logs, log))
+  if os.path.exists(os.path.join(out, "summary.json")):
+    os.remove(os.path.join(out, "summary.json"))
+  if gone:
+    print(f"--restart: discarded {', '.join(gone)} of the earlier sweep in {out}", flush=True)
+
+
+def cell_config(name: str, overrides: list[str], build: bool = True):
+  """Cell `name`'s composed config, and with `build` its (TrainConfig, task config) too: (cfg, builds). Refuses
+  (one line naming the cell, the key, the value and what is allowed; exit 2) where either refuses, or where the
+  cell would train no iteration. A `skill:CELL` value must be replaced first (with_skills)."""
+  from hrl_mjx.cli import UsageError
+  from hrl_mjx.train import build_configs, compose
+
+  try:
+    cfg = compose(overrides)
+    if not build:
+      return cfg
+    train_cfg, env_cfg = build_configs(cfg)
+  except UsageError as e:
+    refuse(f"cell {name}: {_unknown_key(overrides) or e}")
+  if train_cfg.num_iterations < 1:
+    refuse(f"cell {name}: total_steps={train_cfg.total_steps} is invalid: must be an integer > 0 (a cell trains "
+           f"one iteration at least)")
+  return cfg, (train_cfg, env_cfg)
+
+
+def _unknown_key(overrides: list[str]) -> str | None:
+  """hrl_mjx.cli.unknown_override's one line (the keys allowed) for a misspelt key among `overrides`, else None:
+  Hydra's own message names the key but not what is allowed."""
+  from hrl_mjx.cli import UsageError, unknown_override
+  from hrl_mjx.train import compose
+
+  groups = [o for o in overrides if o.split("=", 1)[0].lstrip("+") in ("task", "experiment", "env", "algo")]
+  try:
+    return unknown_override(compose(groups), overrides)
+  except UsageError:
+    return None
+
+
+def merge_refusal(names: list[str], builds: list) -> str | None:
+  """Why cells `names` (their builds (train, env) configs) cannot train as one program, or None."""
+  for name, b in zip(names[1:], builds[1:]):
+    key = program_difference(builds[0], b)
+    if key is not None:
+      return (f"cells {names[0]} and {name} cannot train as one program: they differ in {key} "
+              f"(allowed to differ: {', '.join(BIAS_KEYS)})")
+  return None
+
+
+def check_cells(groups: list[list[tuple[str, list[str]]]], out: str, seeds: range) -> None:
+  """Build every cell's config (each `skill:CELL` as the folder it stands for) and refuse (one line, exit 2) the
+  first that does not build or a merged group that would not be one program: the whole sweep is checked before
+  its first cell starts. A cell whose skills are no cell of the sweep (an earlier sweep's) gets them checked too,
+  for each seed; a cell of the sweep is trained before them, so its folder is not there to check yet."""
+  from hrl_mjx.cli import UsageError
+  from hrl_mjx.runs import check_skills
+
+  names = {name for group in groups for name, _ in group}
+  for group in groups:
+    builds = [cell_config(name, with_skills(o, out, seeds[0]))[1] for name, o in group]
+    message = merge_refusal([n for n, _ in group], builds)
+    if message:
+      refuse(message)
+    for name, o in group:
+      if skill_refs(o) and not set(skill_refs(o)) & names:
+        for s in seeds:
+          try:
+            check_skills(*cell_config(name, with_skills(o, out, s))[1])
+          except UsageError as e:
+            refuse(f"cell {name} (seed {s}) needs the runs of {', '.join(skill_refs(o))}, which this run does not "
+                   f"train: {e}")
 
 
 def run_cell(name: str, overrides: list[str], seeds: int, eval_episodes: int, out: str, first_seed: int = 0,
@@ -254,8 +345,6 @@ def run_group(members: list[tuple[str, list[str]]], seeds: int, eval_episodes: i
   rounds its matrix products otherwise (as --seeds does). With `chunk_steps` (env steps per seed) the training
   runs in chunks kept in OUT/<first member>/partial (train_in_chunks), which a later call continues; it is
   removed once every member is written."""
-  import shutil
-
   import jax
   import numpy as np
   from omegaconf import OmegaConf
@@ -276,11 +365,8 @@ def run_group(members: list[tuple[str, list[str]]], seeds: int, eval_episodes: i
   seed_cfgs = [[compose(with_skills(o, out, s)) for s in ids] for _, o in members]
   cfgs = [c[0] for c in seed_cfgs]
   builds = [build_configs(c) for c in cfgs]
-  for name, b in zip(names[1:], builds[1:]):
-    key = program_difference(builds[0], b)
-    if key is not None:
-      sys.exit(f"error: cells {names[0]} and {name} cannot train as one program: they differ in {key} "
-               f"(allowed to differ: {', '.join(BIAS_KEYS)})")
+  if merge_refusal(names, builds):
+    refuse(merge_refusal(names, builds))
   train_cfg, env_cfg = builds[0]
   make_env = tasks.get(cfgs[0].get("task") or "grasp").make_env
   env = make_env(env_cfg)
@@ -387,29 +473,44 @@ def merged_groups(cells: list[tuple[str, list[str]]], merge: bool) -> list[list[
 
 def run_cells(cells: list[tuple[str, list[str]]], extra: list[str], seeds: int, eval_episodes: int,
               out: str, parallel: int = 1, first_seed: int = 0, command=None, chunk_steps: int | None = None,
-              merge: bool = False) -> list[dict]:
+              merge: bool = False, restart: bool = False) -> list[dict]:
   """run_group for each group of merged_groups (cells (name, overrides + extra)), each in a fresh process, up to
   `parallel` at once (the Klimek manager after its skills); their summary rows, in the order of `cells`. With
   parallel > 1 each process gets 0.9 / parallel of the GPU's memory (unless XLA_PYTHON_CLIENT_MEM_FRACTION is
   set) and the cells share the card, so their steps/s are not figures. `command(members)` gives a process's
-  argv for its cells [(name, overrides)] (default: this script's --cell, once per member); its last line of
-  stdout is its rows, as a JSON list (or one row).
+  argv for its cells [(name, overrides)] (default: this script's --cell, once per member, whose configs are all
+  built first: check_cells); its last line of stdout is its rows, as a JSON list (or one row).
 
+  Everything is checked before the first cell starts or anything is written: the configs, then what --out holds.
   A sweep cut short continues where it stopped when run again with the same --out and settings (merge included):
-  its finished cells are kept (cell_settings), and a cell trained in chunks goes on from its last chunk."""
-  if os.path.exists(os.path.join(out, "summary.json")):
-    sys.exit(f"error: out={out!r} already holds a sweep (summary.json): pass another --out")
+  its finished cells are kept (cell_settings), and a cell trained in chunks goes on from its last chunk. Other
+  settings are refused, unless `restart`, which discards the earlier cells of these names first (discard).
+  No cell outlives this call, however it ends (dies_with_parent, _Scheduler.kill)."""
   cells = [(name, overrides + extra) for name, overrides in cells]
-  groups, kept = merged_groups(cells, merge), {}
-  for group in groups:  # all checked before anything runs
+  groups, names = merged_groups(cells, merge), [name for name, _ in cells]
+  ids = range(first_seed, first_seed + seeds)
+  if command is None:
+    check_cells(groups, out, ids)
+  settings = {}
+  for group in groups:
     for name, overrides in group:
-      settings = {"overrides": overrides, "seeds": seeds, "first_seed": first_seed, "eval_episodes": eval_episodes}
+      settings[name] = {"overrides": overrides, "seeds": seeds, "first_seed": first_seed, "eval_episodes": eval_episodes}
       if len(group) > 1:
-        settings["merged_with"] = [n for n, _ in group if n != name]
-      found = cell_settings(out, name, settings)
-      if isinstance(found, dict):
-        kept[name] = found
-        print(f"kept {name}: finished in an earlier run ({os.path.join(out, name, 'cell.json')})", flush=True)
+        settings[name]["merged_with"] = [n for n, _ in group if n != name]
+  if not restart:
+    if os.path.exists(os.path.join(out, "summary.json")):
+      refuse(f"--out {out} already holds a finished sweep (summary.json): pass --restart to discard its cells, "
+             f"or another --out")
+    found = {name: cell_settings(out, name, settings[name]) for name in names}  # reads only
+  else:
+    discard(out, names)  # only now: every input has passed
+    found = dict.fromkeys(names)
+  kept = {name: row for name, row in found.items() if isinstance(row, dict)}
+  for name in names:
+    if found[name] is None:
+      write_settings(out, name, settings[name])
+    elif name in kept:
+      print(f"kept {name}: finished in an earlier run ({os.path.join(out, name, 'cell.json')})", flush=True)
   chunking = [] if chunk_steps is None else ["--chunk-steps", str(chunk_steps)]
   command = command or (lambda members: [
       sys.executable, os.path.abspath(__file__), *[a for name, o in members for a in ("--cell", name, json.dumps(o))],
@@ -417,22 +518,42 @@ def run_cells(cells: list[tuple[str, list[str]]], extra: list[str], seeds: int, 
   env = dict(os.environ)
   if parallel > 1:
     env.setdefault("XLA_PYTHON_CLIENT_MEM_FRACTION", f"{0.9 / parallel:.2f}")
-  names = [name for name, _ in cells]
   # A member finished and the other not (a process stopped between their cell.json): the other alone, from its start.
   units = [[c for c in g if c[0] not in kept] for g in groups]
   units = [u for u in units if u]
   waits = {_unit_name(u): [s for _, o in u for s in skill_refs(o) if s in names] for u in units}
   sweep = _Scheduler(command, waits, parallel, out, env)
   sweep.rows.update(kept)
-  previous = signal.signal(signal.SIGTERM, lambda *_: sys.exit("error: stopped by SIGTERM"))  # runs the finally
+
+  def stop(signum, _):  # sys.exit runs the finally below
+    sys.exit(f"error: stopped by {signal.Signals(signum).name}: the same command continues the sweep "
+             f"(its finished cells are kept)")
+
+  previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGTERM, signal.SIGINT, signal.SIGHUP)}
   try:
     sweep.run(units)
   finally:
     sweep.kill()  # no cell outlives the sweep
-    signal.signal(signal.SIGTERM, previous)
+    for sig, handler in previous.items():
+      signal.signal(sig, handler)
   if sweep.failed:
     sys.exit(f"error: cells {', '.join(sweep.failed)} did not finish (the others' cell.json are under {out})")
   return [sweep.rows[name] for name in names]
+
+
+# `python -c DIE_WITH_PARENT PARENT_PID ARGV...`: Linux's parent-death signal (prctl PR_SET_PDEATHSIG, which exec
+# keeps), then exec ARGV: the process gets SIGKILL once the thread that started it ends, however the sweep ends
+# (kill -9 skips its finally); a sweep that ended before the prctl took hold is no longer its parent: exit at once.
+# A launcher rather than Popen's preexec_fn, which may deadlock in a process with threads (JAX's).
+DIE_WITH_PARENT = ("import ctypes, os, signal, sys; ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL); "
+                   "os.getppid() == int(sys.argv[1]) or os._exit(1); os.execvp(sys.argv[2], sys.argv[2:])")
+
+
+def dies_with_parent(argv: list[str]) -> list[str]:
+  """`argv` run so that it gets SIGKILL when this process ends (Linux; elsewhere `argv` as it is)."""
+  if not sys.platform.startswith("linux"):
+    return list(argv)
+  return [sys.executable, "-c", DIE_WITH_PARENT, str(os.getpid()), *argv]
 
 
 class _Scheduler:
@@ -482,7 +603,9 @@ class _Scheduler:
     logs = [os.path.join(self.out, "logs", f"{name}.{ext}") for ext in ("out", "err")]  # files: a pipe could fill
     os.makedirs(os.path.dirname(logs[0]), exist_ok=True)
     with open(logs[0], "w") as o, open(logs[1], "w") as e:
-      proc = subprocess.Popen(self.command(unit), stdout=o, stderr=e, text=True, env=self.env)
+      # Its own process group, which kill() ends whole: the cell and what it started (XLA's ptxas, say).
+      proc = subprocess.Popen(dies_with_parent(self.command(unit)), stdin=subprocess.DEVNULL, stdout=o, stderr=e,
+                              text=True, env=self.env, process_group=0)
     self.running[name] = (proc, logs, [n for n, _ in unit])
 
   def collect(self, name, total):
@@ -499,8 +622,14 @@ class _Scheduler:
     print(f"done {name} ({self.finished}/{total})", flush=True)
 
   def kill(self):
+    """SIGKILL to each running unit's process group (its cell and what the cell started), then reap the cells."""
     for proc, *_ in self.running.values():
-      proc.kill()
+      try:
+        os.killpg(proc.pid, signal.SIGKILL)  # the group's id is the cell's pid, held until the cell is reaped
+      except OSError:
+        proc.kill()
+    for proc, *_ in self.running.values():
+      proc.wait()
 
 
 def _unit_name(unit) -> str:
@@ -521,17 +650,17 @@ def summarize_folders(dirs: list[str], last_frac: float = 0.25) -> list[dict]:
   seeds: dict[str, dict[int, str]] = {}
   for d in dirs:
     if not os.path.isdir(d):
-      sys.exit(f"error: --summarize {d!r} is not a folder")
+      refuse(f"--summarize {d!r} is not a folder")
     for cell in sorted(os.listdir(d)):
       for seed in sorted(os.listdir(os.path.join(d, cell))) if os.path.isdir(os.path.join(d, cell)) else []:
         folder = os.path.join(d, cell, seed)
         if not (seed.isdigit() and os.path.isfile(os.path.join(folder, "eval", "summary.json"))):
           continue
         if int(seed) in seeds.setdefault(cell, {}):
-          sys.exit(f"error: --summarize: seed {seed} of {cell} is in {seeds[cell][int(seed)]} and {folder}")
+          refuse(f"--summarize: seed {seed} of {cell} is in {seeds[cell][int(seed)]} and {folder}")
         seeds[cell][int(seed)] = folder
   if not seeds:
-    sys.exit(f"error: --summarize: no DIR/<cell>/<seed>/eval/summary.json under {', '.join(dirs)}")
+    refuse(f"--summarize: no DIR/<cell>/<seed>/eval/summary.json under {', '.join(dirs)}")
   rows = []
   for cell, found in seeds.items():
     evals, train = [], []
@@ -562,53 +691,67 @@ def readable(row: dict) -> dict:
           "train return": pm("train_return")}
 
 
-def with_rollout(cells: list[tuple[str, list[str]]], rollout: int, overrides: list[str]) -> list[tuple[str, list[str]]]:
-  """Each cell with algo.windows_per_iter = rollout / its tau (the tau= among its overrides, else its config's),
-  so that its rollout is `rollout` env steps. Exits with one line, before anything runs, where a cell's tau does
-  not divide it or the overrides set algo.windows_per_iter too."""
+def with_rollout(cells: list[tuple[str, list[str]]], rollout: int, extra: list[str]) -> list[tuple[str, list[str]]]:
+  """Each cell with algo.windows_per_iter = rollout / its tau (its config's with `extra`, the overrides every cell
+  gets), so that its rollout is `rollout` env steps. Refuses (one line, exit 2), before anything runs, where a
+  cell's tau does not divide it or `extra` sets algo.windows_per_iter too."""
   import math
 
-  from hrl_mjx.train import compose
-
-  if any(o.split("=", 1)[0].lstrip("+") == "algo.windows_per_iter" for o in overrides):
-    sys.exit("error: --rollout and algo.windows_per_iter both set the rollout: pass one of them")
-  taus = {}
-  for name, o in cells:
-    given = [int(x.split("=", 1)[1]) for x in o if x.startswith("tau=")]
-    taus[name] = given[-1] if given else int(compose(o).tau)
+  if any(o.split("=", 1)[0].lstrip("+") == "algo.windows_per_iter" for o in extra):
+    refuse("--rollout and algo.windows_per_iter both set the rollout: pass one of them")
+  taus = {name: int(cell_config(name, o + extra, build=False).tau) for name, o in cells}
   step = math.lcm(*taus.values())
   for name, tau in taus.items():
     if rollout % tau:
-      sys.exit(f"error: --rollout {rollout} is not a multiple of cell {name}'s tau ({tau}): allowed are multiples of "
-               f"{step} ({step}, {2 * step}, ...) for these cells")
+      refuse(f"--rollout {rollout} is not a multiple of cell {name}'s tau ({tau}): allowed are multiples of "
+             f"{step} ({step}, {2 * step}, ...) for these cells")
   return [(name, o + [f"algo.windows_per_iter={rollout // taus[name]}"]) for name, o in cells]
 
 
-def check_counts(args) -> None:
-  """Exit with one line (code 1, before anything runs) for a --seeds, --first-seed, --parallel, --rollout or
-  --chunk-steps out of range."""
-  for key, low in (("seeds", 1), ("first_seed", 0), ("parallel", 1), ("rollout", 1), ("chunk_steps", 1)):
-    value = getattr(args, key, low)
-    if value is not None and value < low:
-      sys.exit(f"error: --{key.replace('_', '-')} {value}: allowed are integers >= {low}")
+def check_seeds(args) -> None:
+  """Refuse (one line, exit 2) seeds past what jax.random.PRNGKey takes: the last, first-seed + seeds - 1."""
+  last = args.first_seed + args.seeds - 1
+  if last >= 2**63:
+    refuse(f"--first-seed {args.first_seed} --seeds {args.seeds}: the last seed, {last}, is above 2**63 - 1 "
+           f"(what jax.random.PRNGKey takes)")
+
+
+def sweep_flags(p: argparse.ArgumentParser, out: str, full: dict, quick: dict) -> None:
+  """The flags of every script built on run_cells (tau_sweep, solve, pick_place), checked as argparse parses them.
+  --seeds and --eval-episodes default to None: fill_sizes(args, full, quick) gives them their size."""
+  from hrl_mjx.evaluate import MAX_EPISODES
+
+  p.add_argument("--seeds", type=integer(1),
+                 help=f"seeds per cell, trained at once in one program ({sizes_help(full, quick, 'seeds')})")
+  p.add_argument("--first-seed", type=integer(0), default=0, help="seeds are first-seed .. first-seed + seeds - 1")
+  p.add_argument("--eval-episodes", type=integer(1, MAX_EPISODES),
+                 help=f"deterministic evaluation episodes per seed ({sizes_help(full, quick, 'eval_episodes')})")
+  p.add_argument("--quick", action="store_true", help=QUICK_HELP)
+  p.add_argument("--out", default=out, help="the sweep's folder (default %(default)s): the same command run again "
+                 "continues it")
+  p.add_argument("--restart", action="store_true", help="discard the cells an earlier run left in --out, once every "
+                 "input has passed, and train them again (without it, a run with other settings is refused)")
+
+
+SIZES = {"taus": [5, 10, 20], "seeds": 3, "steps": 2_000_000, "baseline_tau": 20, "eval_episodes": 256}
+QUICK_SIZES = {"taus": [5, 10], "seeds": 2, "steps": 1280, "baseline_tau": 10, "eval_episodes": 8}
 
 
 def main(argv=None):
-  p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-  p.add_argument("--taus", type=int, nargs="+", default=[5, 10, 20])
-  p.add_argument("--seeds", type=int, default=3)
-  p.add_argument("--first-seed", type=int, default=0, help="seeds are first-seed .. first-seed + seeds - 1")
-  p.add_argument("--steps", type=int, default=2_000_000, help="env steps per seed (paper: 4000 episodes of 500)")
-  p.add_argument("--baseline-tau", type=int, default=20, help="window length (rollout = windows * tau) of the flat baselines")
-  p.add_argument("--eval-episodes", type=int, default=256)
+  p = ArgumentParser(description=__doc__.splitlines()[0])
+  p.add_argument("--taus", type=integer(1), nargs="+",
+                 help=f"the taus of exp1 and exp2 ({sizes_help(SIZES, QUICK_SIZES, 'taus')})")
+  p.add_argument("--steps", type=integer(1), help="env steps per seed (paper: 4000 episodes of 500; "
+                 f"{sizes_help(SIZES, QUICK_SIZES, 'steps')})")
+  p.add_argument("--baseline-tau", type=integer(1), help="window length (rollout = windows * tau) of the flat "
+                 f"baselines ({sizes_help(SIZES, QUICK_SIZES, 'baseline_tau')})")
+  sweep_flags(p, "runs/tau_sweep", SIZES, QUICK_SIZES)
   p.add_argument("--no-baselines", action="store_true")
   p.add_argument("--only", nargs="+", metavar="CELL", help="run only these cells (names as in the table, e.g. klimek_reacher)")
-  p.add_argument("--quick", action="store_true", help="tiny sizes for a CPU smoke run")
-  p.add_argument("--out", default="runs/tau_sweep")
-  p.add_argument("--parallel", type=int, default=1, help="cells run at once, each in its own process (GPU: they share the card)")
-  p.add_argument("--rollout", type=int, help="env steps per rollout in every cell: algo.windows_per_iter = ROLLOUT / "
+  p.add_argument("--parallel", type=integer(1), default=1, help="cells run at once, each in its own process (GPU: they share the card)")
+  p.add_argument("--rollout", type=integer(1), help="env steps per rollout in every cell: algo.windows_per_iter = ROLLOUT / "
                  "the cell's tau, so that every tau gets as many PPO updates per env step (default: 4 windows)")
-  p.add_argument("--chunk-steps", type=int, help="train each cell in chunks of this many env steps per seed, each kept "
+  p.add_argument("--chunk-steps", type=integer(1), help="train each cell in chunks of this many env steps per seed, each kept "
                  "in OUT/<cell>/partial: the same command run again continues a sweep cut by a time limit")
   p.add_argument("--summarize", nargs="+", metavar="DIR", help="train nothing: one table over the seed folders "
                  "DIR/<cell>/<seed> of these sweeps' --out folders (seeds of a cell pooled across them), to --out/summary.json")
@@ -623,13 +766,15 @@ def main(argv=None):
                      args.first_seed, args.chunk_steps)
     print(json.dumps(rows))
     return rows
+  check_out_folder(args.out)
   if args.summarize:
     rows = summarize_folders(args.summarize)
     return rows, report("tau_sweep_summary", rows, os.path.join(args.out, "summary.json"),
                         table=[readable(r) for r in rows], folders=args.summarize)
-  if args.quick:
-    args.taus, args.seeds, args.steps, args.eval_episodes = [5, 10], 2, 1280, 8
-    args.baseline_tau = 10
+  fill_sizes(args, SIZES, QUICK_SIZES)
+  check_seeds(args)
+  if len(set(args.taus)) < len(args.taus):
+    refuse(f"--taus {' '.join(map(str, args.taus))}: allowed are distinct integers (one cell each)")
   quick = [q for q in QUICK if not (args.rollout and q.startswith("algo.windows_per_iter="))]  # --rollout wins
   extra = (quick if args.quick else []) + args.overrides + [f"total_steps={args.steps}"]
   cells = [(f"{e}_tau{t}", o + [f"tau={t}"]) for t in args.taus for e, o in EXPERIMENTS.items()]
@@ -639,13 +784,12 @@ def main(argv=None):
   if args.only:
     unknown = sorted(set(args.only) - {name for name, _ in cells})
     if unknown:
-      sys.exit(f"error: --only {unknown[0]!r} is not a cell: cells are {', '.join(name for name, _ in cells)}")
+      refuse(f"--only {unknown[0]!r} is not a cell: cells are {', '.join(name for name, _ in cells)}")
     cells = [(name, o) for name, o in cells if name in args.only]
-  check_counts(args)
   if args.rollout is not None:
-    cells = with_rollout(cells, args.rollout, args.overrides)
+    cells = with_rollout(cells, args.rollout, extra)
   rows = run_cells(cells, extra, args.seeds, args.eval_episodes, args.out, args.parallel, args.first_seed,
-                   chunk_steps=args.chunk_steps, merge=args.merge_bias)
+                   chunk_steps=args.chunk_steps, merge=args.merge_bias, restart=args.restart)
   meta = {"steps": args.steps, "overrides": args.overrides, "parallel": args.parallel, "rollout": args.rollout,
           "merge_bias": args.merge_bias}
   path = report("tau_sweep", rows, os.path.join(args.out, "summary.json"), quick=args.quick, **meta)

@@ -10,7 +10,6 @@ minibatches) for `epochs` passes (num_updates_per_batch), the worker's and brax'
 same hidden layers, observations are normalised in both, brax's evaluation is off.
 """
 
-import argparse
 import dataclasses
 import functools
 import os
@@ -22,11 +21,13 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(__file__))
 from hrl_mjx import brax_compat  # noqa: E402
-from common import report, timed  # noqa: E402
+from common import (QUICK_HELP, ArgumentParser, check_out_file, fill_sizes, flag_error, integer, refuse,  # noqa: E402
+                    report, sizes_help, timed)
 from env_throughput import measure as env_measure  # noqa: E402
 
 from hrl_mjx.config import TrainConfig  # noqa: E402
 from hrl_mjx.tasks.grasp import GraspEnv  # noqa: E402
+from hrl_mjx.tasks.grasp.env import default_config  # noqa: E402
 from hrl_mjx.trainer import make_trainer  # noqa: E402
 
 
@@ -86,31 +87,62 @@ def measure_brax(env, cfg: TrainConfig, iters: int) -> dict:
           "steps_per_s": round(sps[-1], 1)}
 
 
-def main(argv=None):
-  p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-  p.add_argument("--envs", type=int, nargs="+", default=[4096])
-  p.add_argument("--tau", type=int, default=20)
-  p.add_argument("--windows", type=int, default=4, help="manager decisions per iteration (unroll = tau * windows)")
-  p.add_argument("--minibatches", type=int, default=4)
-  p.add_argument("--epochs", type=int, default=4)
-  p.add_argument("--hidden", type=int, nargs="+", default=[256, 256], help="worker (and brax) hidden layers")
-  p.add_argument("--iters", type=int, default=5, help="timed iterations after the compiling one")
-  p.add_argument("--episode-length", type=int, default=500)
-  p.add_argument("--skip", nargs="*", default=[], choices=["raw", "hierarchical", "flat", "brax"])
-  p.add_argument("--quick", action="store_true", help="tiny sizes for a CPU smoke run")
-  p.add_argument("--out", default=None)
-  args = p.parse_args(argv)
-  manager_hidden, rates = (64, 64), {}
-  if args.quick:  # the tests' tiny CLI config (tests/cli_utils.py TINY): its compiled init and iteration are
-    # cached (init holds the learning rates, as optax keeps them in the optimiser state)
-    args.envs, args.tau, args.windows, args.hidden, args.iters, args.episode_length = [32], 10, 5, [64, 64], 1, 50
-    args.minibatches, args.epochs, manager_hidden, rates = 4, 4, (16,), {"lr": 5e-4, "manager_lr": 1e-3}
-  env = GraspEnv(episode_length=args.episode_length)
-  rows = []
+SIZES = {"envs": [4096], "tau": 20, "windows": 4, "minibatches": 4, "epochs": 4, "hidden": [256, 256], "iters": 5,
+         "episode_length": 500}
+# The tests' tiny CLI config (tests/cli_utils.py TINY): its compiled init and iteration are cached (init holds the
+# learning rates, as optax keeps them in the optimiser state).
+QUICK_SIZES = {"envs": [32], "tau": 10, "windows": 5, "minibatches": 4, "epochs": 4, "hidden": [64, 64], "iters": 1,
+               "episode_length": 50}
+# The TrainConfig (and env) keys each flag sets, to name the flag in a refusal.
+FLAGS = {"envs": "--envs", "tau": "--tau", "windows_per_iter": "--windows", "num_minibatches": "--minibatches",
+         "epochs": "--epochs", "worker_hidden": "--hidden", "episode_length": "--episode-length"}
+
+
+def configs(args, manager_hidden, rates) -> list[TrainConfig]:
+  """The TrainConfig of each --envs, every one checked (with the env's episode length) before anything is built:
+  one line naming the flag, the value and what is allowed, exit code 2."""
+  try:
+    dataclasses.replace(default_config(), episode_length=args.episode_length)
+  except ValueError as e:
+    refuse(flag_error(e, FLAGS))
+  cfgs = []
   for n in args.envs:
     cfg = TrainConfig(envs=n, tau=args.tau, windows_per_iter=args.windows, num_minibatches=args.minibatches,
                       epochs=args.epochs, worker_hidden=tuple(args.hidden), manager_hidden=manager_hidden,
                       episode_length=args.episode_length, **rates)
+    try:
+      cfg.validate()
+    except ValueError as e:
+      refuse(flag_error(e, FLAGS))
+    if "brax" not in args.skip and n % args.minibatches:
+      refuse(f"--envs {n}: allowed with --minibatches {args.minibatches} are its multiples (brax's batch_size is "
+             f"envs / minibatches; or --skip brax)")
+    cfgs.append(cfg)
+  return cfgs
+
+
+def main(argv=None):
+  p = ArgumentParser(description=__doc__.splitlines()[0])
+  size = lambda dest: sizes_help(SIZES, QUICK_SIZES, dest)  # noqa: E731
+  p.add_argument("--envs", type=integer(1), nargs="+", help=size("envs"))
+  p.add_argument("--tau", type=integer(1), help=size("tau"))
+  p.add_argument("--windows", type=integer(1), help=f"manager decisions per iteration (unroll = tau * windows; {size('windows')})")
+  p.add_argument("--minibatches", type=integer(1), help=size("minibatches"))
+  p.add_argument("--epochs", type=integer(1), help=size("epochs"))
+  p.add_argument("--hidden", type=integer(1), nargs="+", help=f"worker (and brax) hidden layers ({size('hidden')})")
+  p.add_argument("--iters", type=integer(1), help=f"timed iterations after the compiling one ({size('iters')})")
+  p.add_argument("--episode-length", type=integer(1), help=size("episode_length"))
+  p.add_argument("--skip", nargs="*", default=[], choices=["raw", "hierarchical", "flat", "brax"])
+  p.add_argument("--quick", action="store_true", help=QUICK_HELP)
+  p.add_argument("--out", default=None, help="JSON path (default benchmarks/results/throughput_<platform>.json)")
+  args = p.parse_args(argv)
+  fill_sizes(args, SIZES, QUICK_SIZES)
+  manager_hidden, rates = ((16,), {"lr": 5e-4, "manager_lr": 1e-3}) if args.quick else ((64, 64), {})
+  cfgs = configs(args, manager_hidden, rates)
+  check_out_file(args.out)
+  env = GraspEnv(episode_length=args.episode_length)
+  rows = []
+  for n, cfg in zip(args.envs, cfgs):
     found = {}
     if "raw" not in args.skip:
       raw = env_measure(env, n, args.tau * args.windows)
