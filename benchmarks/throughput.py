@@ -59,10 +59,11 @@ def measure_ours(env, cfg: TrainConfig, iters: int) -> dict:
           "steps_per_s": round(cfg.steps_per_iter / per_iter, 1), "repeat_max_diff": max_difference(state, again)}
 
 
-def measure_brax(env, cfg: TrainConfig, iters: int) -> dict:
+def measure_brax(env, cfg: TrainConfig, iters: int, epochs: int = 3) -> dict:
   """Steps/s of brax's ppo.train at the settings of `cfg`: its own `training/sps` of the third of
   three training epochs (the first includes compile; measured on CPU, the second compiles again,
-  as its inputs now come out of brax's pmap)."""
+  as its inputs now come out of brax's pmap). epochs=1 (--quick): one epoch, compile included, which
+  shows that brax trains the env; its rate is no figure."""
   brax_compat.install()
   from brax.training.agents.ppo import networks as ppo_networks
   from brax.training.agents.ppo import train as ppo
@@ -73,17 +74,17 @@ def measure_brax(env, cfg: TrainConfig, iters: int) -> dict:
   sps = []
   start = time.perf_counter()
   ppo.train(
-      environment=env, num_timesteps=3 * iters * per_step, episode_length=env.config.episode_length,
+      environment=env, num_timesteps=epochs * iters * per_step, episode_length=env.config.episode_length,
       num_envs=cfg.envs, batch_size=batch_size, num_minibatches=cfg.num_minibatches, unroll_length=unroll,
       num_updates_per_batch=cfg.epochs, learning_rate=cfg.lr, entropy_cost=cfg.ent_coef,
       discounting=cfg.gamma, gae_lambda=cfg.gae_lambda, clipping_epsilon=cfg.clip_eps,
-      normalize_observations=True, num_evals=4, run_evals=False, seed=0,
+      normalize_observations=True, num_evals=epochs + 1, run_evals=False, seed=0,
       progress_fn=lambda step, m: sps.append(m["training/sps"]),
       network_factory=functools.partial(ppo_networks.make_ppo_networks, policy_hidden_layer_sizes=cfg.worker_hidden,
                                         value_hidden_layer_sizes=cfg.worker_hidden))
   wall = time.perf_counter() - start
   epoch_s = iters * per_step / sps[-1]
-  return {"compile_s": round(wall - 3 * epoch_s, 2), "iter_s": round(epoch_s / iters, 4),
+  return {"compile_s": round(wall - epochs * epoch_s, 2) if epochs > 1 else None, "iter_s": round(epoch_s / iters, 4),
           "steps_per_s": round(sps[-1], 1)}
 
 
@@ -153,7 +154,7 @@ def main(argv=None):
         found[mode] = measure_ours(env, dataclasses.replace(cfg, mode=mode), args.iters)
         print(f"envs={n} {mode}: {found[mode]}", flush=True)  # as measured: a run cut short keeps these
     if "brax" not in args.skip:
-      found["brax ppo.train"] = measure_brax(env, cfg, args.iters)
+      found["brax ppo.train"] = measure_brax(env, cfg, args.iters, epochs=1 if args.quick else 3)
     for name, r in found.items():
       row = {"trainer": name, "envs": n, **r}
       for ref in ("raw env.step", "brax ppo.train"):

@@ -15,19 +15,20 @@ benchmarks/results/time_to_solve_<platform>.json).
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import os
 import sys
 import time
 
 sys.path.insert(0, os.path.dirname(__file__))
-from common import report  # noqa: E402
+from common import ArgumentParser, QUICK_HELP, check_out_file, fill_sizes, integer, refuse, report, sizes_help  # noqa: E402
 from tau_sweep import chunk_program, chunk_sizes  # noqa: E402
 
 # CPU smoke sizes on top of the preset: 8 envs, 40-step episodes, small networks.
 QUICK = ["envs=8", "env.episode_length=40", "algo.worker_hidden=[32,32]", "algo.manager_hidden=[16]",
          "algo.num_minibatches=2", "total_steps=3200"]
+SIZES = {"eval_every": 250_000, "eval_episodes": 256, "final_episodes": 1024}
+QUICK_SIZES = {"eval_every": 800, "eval_episodes": 4, "final_episodes": 8}
 
 
 def train_until(train, evaluate, states, sizes, target: float, full: bool = False, on_eval=None):
@@ -60,25 +61,28 @@ def first_reached(history: list[dict], seed: int, target: float) -> dict | None:
 
 
 def main(argv=None):
-  p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-  p.add_argument("--seeds", type=int, default=4)
-  p.add_argument("--first-seed", type=int, default=0, help="seeds are first-seed .. first-seed + seeds - 1")
+  from hrl_mjx.evaluate import MAX_EPISODES
+
+  p = ArgumentParser(description=__doc__.splitlines()[0])
+  p.add_argument("--seeds", type=integer(1), default=4)
+  p.add_argument("--first-seed", type=integer(0), default=0, help="seeds are first-seed .. first-seed + seeds - 1")
   p.add_argument("--target", type=float, default=0.95, help="deterministic success to reach, in (0, 1]")
-  p.add_argument("--eval-every", type=int, default=250_000, help="env steps per seed between evaluations")
-  p.add_argument("--eval-episodes", type=int, default=256, help="episodes per seed at each evaluation")
-  p.add_argument("--final-episodes", type=int, default=1024, help="episodes per seed of the final evaluation")
+  p.add_argument("--eval-every", type=integer(1), help="env steps per seed between evaluations, "
+                 + sizes_help(SIZES, QUICK_SIZES, "eval_every"))
+  for dest, what in (("eval_episodes", "at each evaluation"), ("final_episodes", "of the final evaluation")):
+    p.add_argument("--" + dest.replace("_", "-"), type=integer(1, MAX_EPISODES),
+                   help=f"episodes per seed {what}, " + sizes_help(SIZES, QUICK_SIZES, dest))
   p.add_argument("--full", action="store_true", help="train the whole budget, also once every seed is there")
-  p.add_argument("--quick", action="store_true", help="tiny sizes for a CPU smoke run")
+  p.add_argument("--quick", action="store_true", help=QUICK_HELP)
   p.add_argument("--out", help="JSON path (default: benchmarks/results/time_to_solve_<platform>.json)")
   p.add_argument("overrides", nargs="*", help="config overrides (default: experiment=solve)")
   args = p.parse_args(argv)
-  if args.quick:
-    args.eval_every, args.eval_episodes, args.final_episodes = 800, 4, 8
-  for key, low in (("seeds", 1), ("first_seed", 0), ("eval_every", 1), ("eval_episodes", 1), ("final_episodes", 1)):
-    if getattr(args, key) < low:
-      p.exit(2, f"error: --{key.replace('_', '-')} {getattr(args, key)}: allowed are integers >= {low}\n")
+  fill_sizes(args, SIZES, QUICK_SIZES)
   if not 0.0 < args.target <= 1.0:
-    p.exit(2, f"error: --target {args.target}: allowed is a number in (0, 1]\n")
+    refuse(f"--target {args.target}: allowed is a number in (0, 1]")
+  if args.first_seed + args.seeds > 2**63:
+    refuse(f"--first-seed {args.first_seed}: the last seed must be at most 2**63 - 1")
+  check_out_file(args.out)
 
   from hrl_mjx import tasks
   from hrl_mjx.cli import UsageError
@@ -89,7 +93,7 @@ def main(argv=None):
     cfg = compose(overrides)
     train_cfg, env_cfg = build_configs(cfg)
   except UsageError as e:
-    p.exit(2, f"error: {e}\n")
+    refuse(e)
 
   import jax
   import numpy as np

@@ -70,7 +70,7 @@ class RunKeys:
   task: str = DEFAULT_TASK  # a registered task (hrl_mjx.tasks.names()) or pkg.module:Attr of your own
   run_dir: str = "runs/${now:%Y-%m-%d_%H-%M-%S}"  # where config, metrics, TensorBoard events and checkpoints go
   resume: Optional[str] = None  # a run folder to continue from its latest checkpoint (its config is reused)
-  overwrite: bool = False  # allow training into a run_dir that already holds a run
+  overwrite: bool = False  # replace the run that run_dir holds (it goes once the new run has its first checkpoint)
   # tensorboard: metrics.csv and TensorBoard events | wandb: Weights & Biases too (pip install "hrl_mjx[wandb]";
   # WANDB_MODE=offline keeps it in RUN_DIR/wandb/, `wandb sync` uploads it later)
   logger: str = "tensorboard"
@@ -107,15 +107,24 @@ def _editable(node: DictConfig) -> DictConfig:
   return node
 
 
+_registered: list = []  # the (task, config) pairs register_configs last stored; held, so that `is` compares them
+
+
 def register_configs() -> None:
-  """Register the schema and every registered task's config with Hydra (again after tasks.register)."""
+  """Register the schema and every registered task's config with Hydra (again after tasks.register). Storing takes
+  a third of a compose: it is skipped while the tasks and their configs are those stored last."""
   cs = ConfigStore.instance()
+  now = [(name, tasks.get(name).default_config) for name in tasks.names()]
+  if len(now) == len(_registered) and all(n == m and c is d for (n, c), (m, d) in zip(now, _registered)) \
+      and "hrl_mjx_schema.yaml" in cs.repo:
+    return
   cs.store(name="hrl_mjx_schema", node=Schema)
   cs.store(group="algo", name="ppo", node=AlgoKeys)
   for name in tasks.names():
     default = tasks.get(name).default_config
     node = _editable(OmegaConf.structured(default)) if default is not None else OmegaConf.create({})
     cs.store(group="env", name=env_option(name), node=node)
+  _registered[:] = now
 
 
 def with_task_option(overrides: list[str]) -> list[str]:
@@ -147,8 +156,21 @@ def compose(overrides: list[str] | None = None, config_name: str = "config") -> 
       return hydra_compose(config_name, overrides=overrides, return_hydra_config=False)
     except UsageError:
       raise
-    except Exception as e:  # Hydra's and OmegaConf's own errors
-      raise UsageError(one_line(e)) from None
+    except Exception as e:  # Hydra's and OmegaConf's own errors (the parser's name no key: syntax_error does)
+      raise UsageError(syntax_error(overrides) or one_line(e)) from None
+
+
+def syntax_error(overrides: list[str]) -> str | None:
+  """The one-line error, naming the key, for the first override that Hydra's parser refuses (`tau=[1`), else None."""
+  from hydra.core.override_parser.overrides_parser import OverridesParser
+
+  parser = OverridesParser.create()
+  for override in overrides:
+    try:
+      parser.parse_override(override)
+    except Exception as e:  # Hydra's OverrideParseException
+      return f"{override.split('=', 1)[0]}: {override!r} is no valid override ({one_line(e)})"
+  return None
 
 
 def enable_compilation_cache() -> None:
@@ -181,14 +203,23 @@ def task_config(task_name: str, values: dict) -> Any:
   a key or value its config refuses."""
   try:
     task = tasks.get(task_name)
-    if task.default_config is not None:  # YAML gives lists where the dataclass holds tuples
-      kinds = {f.name: f.default for f in dataclasses.fields(task.default_config)}
-      values = {k: tuple(v) if isinstance(kinds.get(k), tuple) and isinstance(v, list) else v for k, v in values.items()}
+  except tasks.TaskError as e:
+    raise UsageError(str(e)) from None
+  default = task.default_config
+  if default is not None:  # YAML gives lists where the dataclass holds tuples
+    kinds = {f.name: f.default for f in dataclasses.fields(default)}
+    values = {k: tuple(v) if isinstance(kinds.get(k), tuple) and isinstance(v, list) else v for k, v in values.items()}
+    for k, v in values.items():  # the schema checks a tuple's items, not their number, nor what an interpolation gave
+      if isinstance(kinds.get(k), tuple) and (not isinstance(v, tuple) or len(v) != len(kinds[k])):
+        raise UsageError(f"env.{k}={list(v) if isinstance(v, tuple) else v!r} is invalid: must be a list of "
+                         f"{len(kinds[k])} values, as {list(kinds[k])!r}")
+  try:
     return tasks.config_with(task, None, **values)
   except tasks.TaskError as e:
     raise UsageError(str(e)) from None
-  except TypeError as e:
-    raise UsageError(f"env: {e}") from None
+  except (TypeError, ArithmeticError) as e:  # the task's own checks, broken by a value: name those that differ
+    changed = [f"env.{k}={v!r}" for k, v in values.items() if repr(getattr(default, k, None)) != repr(v)]
+    raise UsageError(f"env: {e}" + (f" (given {', '.join(changed)})" if changed else "")) from None
   except ValueError as e:
     raise UsageError(str(e)) from None
 
@@ -197,7 +228,7 @@ def build_configs(cfg: DictConfig):
   """(TrainConfig, the task's config) from a composed or saved config; UsageError naming the offending key.
   A run folder of an older version has no task key: it is of the grasp task."""
   try:
-    raw = OmegaConf.to_container(cfg, resolve=True)
+    raw = OmegaConf.to_container(cfg, resolve=True, throw_on_missing=True)  # ??? would reach the task's checks
   except InterpolationResolutionError as e:  # ${hrl_required:...} names a value the command line must give
     inner = e
     while inner is not None and not isinstance(inner, UsageError):
@@ -310,15 +341,10 @@ def check_command(argv: list[str], config_name: str, check) -> None:
   """Check an entry point's command line before Hydra starts: UsageError for a key that config `config_name` lacks,
   bad override syntax, an interpolation that does not resolve, or a value that `check` (the entry point's checker,
   given the composed values, a required key left out as "???") refuses; each job of a multirun is checked."""
-  from hydra.core.override_parser.overrides_parser import OverridesParser
-
   overrides = [a for a in argv if "=" in a and not a.startswith(("-", "hydra"))]
-  parser = OverridesParser.create()
-  for override in overrides:
-    try:
-      parser.parse_override(override)
-    except Exception as e:  # Hydra's OverrideParseException
-      raise UsageError(f"{override.split('=', 1)[0]}: {override!r} is no valid override ({one_line(e)})") from None
+  error = syntax_error(overrides)
+  if error:
+    raise UsageError(error)
   jobs = multirun_jobs(overrides) if any(a in ("-m", "--multirun") for a in argv) else [overrides]
   for i, job in enumerate(jobs):
     try:

@@ -98,6 +98,8 @@ class TrainConfig:
     values = dict(values)
     for key in ("worker_hidden", "manager_hidden", "skill_runs"):
       if values.get(key) is not None:
+        if not isinstance(values[key], (list, tuple)):  # tuple() would take a string's characters, a dict's keys
+          raise ConfigError(f"{key}={values[key]!r} is invalid: must be a list")
         values[key] = tuple(values[key])
     cfg = cls(**values)
     cfg.validate()
@@ -168,6 +170,10 @@ class TrainConfig:
          "(the manager's batch per iteration)")
     if self.max_grad_norm is not None:
       need("max_grad_norm", self.max_grad_norm > 0, "> 0 or null")
+    if self.value_clip is not None:  # jnp.clip(d, -c, c) with c < 0 pins every value to old_value + c
+      need("value_clip", self.value_clip > 0, "> 0 or null")
+    for key in ("worker_hidden", "manager_hidden"):  # a layer of no units fails only when the networks are built
+      need(key, all(is_int(n) and n > 0 for n in getattr(self, key)), "a list of integers > 0 (the layers' widths)")
     if self.obs_clip is not None:
       need("obs_clip", is_number(self.obs_clip) and self.obs_clip > 0, "a number > 0 or null")
     need("obs_std_min", is_number(self.obs_std_min) and self.obs_std_min > 0, "a number > 0")

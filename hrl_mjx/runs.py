@@ -15,6 +15,7 @@ import functools
 import gc
 import logging
 import os
+import shutil
 import socket
 import sys
 import warnings
@@ -25,8 +26,12 @@ from hrl_mjx.cli import UsageError, build_configs, enable_compilation_cache
 from hrl_mjx.config import is_number
 
 CHECKPOINTS = ("latest", "best")
-RUN_MARKERS = ("metrics.csv", "checkpoints", "config.yaml")  # a folder holding any of these holds a run
 LOCK = ".lock"  # RunLock's file in a run folder
+# overwrite=true keeps the run it replaces here, inside the run folder, until the new run's first checkpoint;
+# the other two are that folder while it is moved or removed (what a kill then leaves: set_aside finishes it).
+OLD_RUN = ".old_run"
+_MOVING, _DROPPING = OLD_RUN + ".moving", OLD_RUN + ".dropping"
+RUN_MARKERS = ("metrics.csv", "checkpoints", "config.yaml", OLD_RUN, _MOVING)  # a folder holding any holds a run
 SAME_ENV = ("action_mode", "episode_length", "ctrl_dt", "sim_dt", "hand_step")  # what skills observe and do
 
 
@@ -184,13 +189,127 @@ def pays_alpha(run_dir) -> bool:
 
 
 def check_run_dir(run_dir: str, resuming: bool, overwrite: bool) -> None:
+  """UsageError unless a training can go into `run_dir`: a folder that can be written or made (not a file, nor
+  below one, nor in a read-only folder, no name too long); one holding a run only with overwrite; for a resume,
+  a writable folder with a checkpoint. Nothing is made."""
+  key = "resume" if resuming else "run_dir"
+  check_out_dir(key, run_dir)
   if resuming:
     latest = os.path.join(run_dir, "checkpoints", "latest")
-    if not os.path.isdir(latest) or not any(d.isdigit() for d in os.listdir(latest)):
-      raise UsageError(f"resume={run_dir!r} is invalid: it holds no checkpoint")
+    if not _steps(latest):
+      old = os.path.isdir(os.path.join(run_dir, OLD_RUN))
+      raise UsageError(f"resume={run_dir!r} is invalid: it holds no checkpoint" + (
+          f" (an overwrite=true stopped before its first checkpoint: the run it replaces is in "
+          f"{os.path.join(run_dir, OLD_RUN)})" if old else ""))
   elif holds_run(run_dir) and not overwrite:
     raise UsageError(f"run_dir={run_dir!r} already holds a run: pass resume={run_dir} to continue it, "
-                     "overwrite=true to train into it anyway, or another run_dir")
+                     "overwrite=true to replace it, or another run_dir")
+
+
+def check_resume(run_dir: str) -> None:
+  """UsageError naming resume unless what a resume reads from `run_dir` reads back whole: config.yaml, metrics.csv
+  and the latest checkpoint (read onto the host). Nothing is written."""
+  read_config(run_dir, "resume")
+  metrics_rows(run_dir)
+  try:
+    check_checkpoint(run_dir)
+  except UsageError as e:  # check_checkpoint names run_dir, which a resume takes from resume
+    raise UsageError(str(e).replace(f"run_dir={run_dir!r}", f"resume={run_dir!r}", 1)) from None
+
+
+def metrics_rows(run_dir: str, key: str = "resume") -> tuple[list[str] | None, list[dict]]:
+  """RUN_DIR/metrics.csv as (header, rows) for a resume to rewrite: (None, []) where it is missing or empty;
+  UsageError naming `key` where it is no text, a row is ragged, a column comes twice, or a row's iteration is no
+  integer or its episodes no number (the two a resume reads)."""
+  path = os.path.join(run_dir, "metrics.csv")
+
+  def refuse(why):
+    raise UsageError(f"{key}={run_dir!r} is invalid: its metrics.csv {why}")
+
+  if not os.path.exists(path):
+    return None, []
+  header, rows = None, []
+  try:
+    with open(path, newline="") as f:
+      reader = csv.reader(f, strict=True)
+      for cells in reader:
+        if not cells:  # a blank line, which csv.DictReader skips too
+          continue
+        if header is None:
+          header = cells
+          twice = sorted({c for c in header if header.count(c) > 1})
+          if twice:
+            refuse(f"has the column {twice[0]!r} twice")
+          continue
+        if len(cells) != len(header):
+          refuse(f"line {reader.line_num} has {len(cells)} fields, its header {len(header)}")
+        rows.append(dict(zip(header, cells)))
+  except UnicodeDecodeError:
+    refuse("is not text")
+  except (OSError, csv.Error) as e:
+    refuse(f"cannot be read ({type(e).__name__}: {e})")
+  for need, kind in (("iteration", int), ("episodes", float)):
+    if rows and need not in header:
+      refuse(f"has no column {need!r}")
+    for i, row in enumerate(rows):
+      try:
+        kind(row[need])
+      except ValueError:
+        refuse(f"row {i + 1} has {need} {row[need]!r}, which is no {'integer' if kind is int else 'number'}")
+  return header, rows
+
+
+def _contents(run_dir: str) -> list[str]:
+  """What a run folder holds but its lock and the run that an overwrite set aside."""
+  return sorted(n for n in os.listdir(run_dir) if n not in (LOCK, OLD_RUN, _MOVING, _DROPPING))
+
+
+def _remove(path: str) -> None:
+  if os.path.isdir(path) and not os.path.islink(path):
+    shutil.rmtree(path)
+  elif os.path.lexists(path):
+    os.remove(path)
+
+
+def set_aside(run_dir: str) -> None:
+  """overwrite=true: move everything in `run_dir` but its lock into RUN_DIR/.old_run, so that the new run starts in
+  an empty folder. The old run is kept rather than deleted until the new run has its first checkpoint (drop_old_run):
+  a new run that fails before then (a compile error, no memory, a non-finite loss, Ctrl-C twice) gets it back
+  (put_back), and one killed before then leaves it in RUN_DIR/.old_run. Renames inside the folder: no copying,
+  nothing written elsewhere, one file system. Call with the lock held.
+
+  A set-aside a kill cut short is finished here: RUN_DIR/.old_run.moving and what lies beside it are the old run
+  (put_back moves through it too); beside a whole .old_run lies what a new run wrote before it was killed."""
+  old, moving = os.path.join(run_dir, OLD_RUN), os.path.join(run_dir, _MOVING)
+  _remove(os.path.join(run_dir, _DROPPING))
+  if os.path.isdir(old):
+    for name in _contents(run_dir):
+      _remove(os.path.join(run_dir, name))
+    return
+  os.makedirs(moving, exist_ok=True)
+  for name in _contents(run_dir):
+    os.rename(os.path.join(run_dir, name), os.path.join(moving, name))
+  os.rename(moving, old)
+
+
+def put_back(run_dir: str) -> None:
+  """Undo set_aside: what the new run wrote goes, the old run comes back."""
+  old, moving = os.path.join(run_dir, OLD_RUN), os.path.join(run_dir, _MOVING)
+  for name in _contents(run_dir):
+    _remove(os.path.join(run_dir, name))
+  os.rename(old, moving)
+  for name in os.listdir(moving):
+    os.rename(os.path.join(moving, name), os.path.join(run_dir, name))
+  os.rmdir(moving)
+
+
+def drop_old_run(run_dir: str) -> None:
+  """The run that set_aside kept goes (the new run has a checkpoint); renamed first, so that a kill mid-way leaves
+  no part of it where set_aside would take it for the old run."""
+  old, dropping = os.path.join(run_dir, OLD_RUN), os.path.join(run_dir, _DROPPING)
+  if os.path.isdir(old):
+    os.rename(old, dropping)
+    shutil.rmtree(dropping)
 
 
 class RunLock:

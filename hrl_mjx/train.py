@@ -19,10 +19,11 @@ import hydra
 from omegaconf import DictConfig, OmegaConf
 
 from hrl_mjx.cli import (CONFIG_DIR, LAUNCH_KEYS, TRAIN_KEYS, UsageError, build_configs, build_launch,  # noqa: F401
-                         check_logger, compose, enable_compilation_cache, fail, multirun_jobs, one_line,
-                         register_configs, unknown_override, with_task_option)
-from hrl_mjx.runs import (RunLock, check_run_dir, check_skills, check_unlocked, holds_run,  # noqa: F401
-                          rewrite_csv, widen_csv)
+                         check_logger, check_mujoco_gl, compose, enable_compilation_cache, fail, multirun_jobs,
+                         mute_other_threads, one_line, register_configs, syntax_error, unknown_override,
+                         with_task_option)
+from hrl_mjx.runs import (RunLock, check_out_dir, check_resume, check_run_dir, check_skills,  # noqa: F401
+                          check_unlocked, holds_run, read_config, rewrite_csv, widen_csv)
 
 # About how long the first compile of a training iteration takes (the persistent compilation cache makes a
 # later run of the same shapes start in seconds).
@@ -73,7 +74,11 @@ def resolve_resume(cfg: DictConfig, overrides: list[str]) -> DictConfig:
   folder = cfg.resume
   if not os.path.isfile(os.path.join(folder, "config.yaml")):
     raise UsageError(f"resume={folder!r} is invalid: must be a run folder holding config.yaml and checkpoints")
-  saved = OmegaConf.load(os.path.join(folder, "config.yaml"))
+  saved = read_config(folder, "resume")
+  try:  # the saved values alone, so that a bad one is not blamed on the command line
+    build_configs(saved)
+  except UsageError as e:
+    raise UsageError(f"resume={folder!r} is invalid: its config.yaml says {e}") from None
   changed = {o.split("=", 1)[0].lstrip("+") for o in overrides} - {"resume"}
   changed = {k for k in changed if k.split(".", 1)[0] not in LAUNCH_KEYS}
   allowed = {"total_steps", "log_every", "checkpoint_every", "logger", "wandb_project"}  # none changes what is computed
@@ -101,23 +106,29 @@ def run(cfg: DictConfig | dict, run_dir: str | None = None, progress: bool = Tru
   launch = build_launch(cfg)
   run_dir = run_dir or cfg.run_dir
   resuming = bool(cfg.get("resume"))
+  overwrite = cfg.get("overwrite", False)
   primary = launch.process_id == 0  # only process 0 reads and writes the run folder
   if primary:
-    check_run_dir(run_dir, resuming, cfg.get("overwrite", False))
+    check_run_dir(run_dir, resuming, overwrite)
     check_unlocked(run_dir)
+    if resuming:  # all that the resume reads, before anything is written
+      check_resume(run_dir)
 
   # Heavy imports (jax, in join_devices) only after the input is known to be good.
   enable_compilation_cache()
   devices = join_devices(launch, train_cfg)
-  lock, fresh = None, False
-  if primary:  # held from here to the end: a second training into the folder is refused
-    fresh = not os.path.isdir(run_dir) or not os.listdir(run_dir)
-    os.makedirs(run_dir, exist_ok=True)
-    lock = RunLock(run_dir)
+  lock, fresh, replace = None, False, False
   try:
-    if primary:
-      check_run_dir(run_dir, resuming, cfg.get("overwrite", False))  # again: a training may have ended in it meanwhile
-    return _train(cfg, train_cfg, env_cfg, logger, run_dir, resuming, primary, devices, progress)
+    if primary:  # held from here to the end: a second training into the folder is refused
+      fresh = not os.path.isdir(run_dir) or not os.listdir(run_dir)
+      try:
+        os.makedirs(run_dir, exist_ok=True)
+        lock = RunLock(run_dir)
+      except OSError as e:  # checked above; a folder that changed since (or a full disk) still is one line
+        raise UsageError(f"run_dir={run_dir!r} is invalid: {e.strerror or e}") from None
+      check_run_dir(run_dir, resuming, overwrite)  # again: a training may have ended in it meanwhile
+      replace = not resuming and overwrite and holds_run(run_dir)
+    return _train(cfg, train_cfg, env_cfg, logger, run_dir, resuming, primary, devices, progress, replace)
   finally:
     if lock is not None:
       lock.release()
@@ -125,8 +136,8 @@ def run(cfg: DictConfig | dict, run_dir: str | None = None, progress: bool = Tru
       os.rmdir(run_dir)  # nothing was written (bad input found late, a failed compile): no half-made folder
 
 
-def _train(cfg, train_cfg, env_cfg, logger, run_dir, resuming, primary, devices, progress):
-  """run()'s training, its run folder locked."""
+def _train(cfg, train_cfg, env_cfg, logger, run_dir, resuming, primary, devices, progress, replace):
+  """run()'s training, its run folder locked. `replace`: the folder holds a run that this one replaces (overwrite)."""
   import jax
   import numpy as np
   from tensorboardX import SummaryWriter
@@ -149,17 +160,22 @@ def _train(cfg, train_cfg, env_cfg, logger, run_dir, resuming, primary, devices,
   ckpt = writer = bar = wandb_run = None
   stop = _StopOnSignal()
   log = {"fields": None, "episodes": 0.0, "saved_at": None, "last_ret": math.nan, "last_alpha": math.nan,
-         "compile_s": None, "start": 0, "t0": 0.0}
+         "compile_s": None, "start": 0, "t0": 0.0, "old_run": False}
 
   def start(state):
     """The run folder, and the checkpoint of a resume, before the first iteration."""
     nonlocal ckpt, writer, wandb_run
     if primary:
       os.makedirs(run_dir, exist_ok=True)
+      if replace:  # every check has passed: the old run goes aside (runs.set_aside says why not away)
+        runs.set_aside(run_dir)
+        log["old_run"] = True
     ckpt = Checkpointer(run_dir)
     if resuming:
       state, _ = ckpt.restore(state)  # before anything is written: a damaged checkpoint changes nothing
       log["saved_at"] = int(state.iteration)
+      if primary:
+        runs.drop_old_run(run_dir)  # an overwrite killed between its first checkpoint and dropping the old run
     log["start"] = int(state.iteration)
     if primary:
       for key in ("reacher_run", "gripper_run"):  # absolute: resume and evaluate may run elsewhere
@@ -176,9 +192,9 @@ def _train(cfg, train_cfg, env_cfg, logger, run_dir, resuming, primary, devices,
                                name=os.path.basename(os.path.abspath(run_dir)),
                                config=OmegaConf.to_container(cfg, resolve=True))
     if primary and resuming and os.path.exists(csv_path):
-      with open(csv_path) as f:
-        kept = [r for r in csv.DictReader(f) if int(r["iteration"]) <= log["start"]]
-      log["fields"] = list(kept[0]) if kept else None
+      header, rows = runs.metrics_rows(run_dir)  # checked by check_resume before anything was written
+      kept = [r for r in rows if int(r["iteration"]) <= log["start"]]
+      log["fields"] = header if kept else None
       rewrite_csv(csv_path, log["fields"], kept)  # drop rows logged after the checkpoint
       log["episodes"] = float(kept[-1]["episodes"]) if kept else 0.0
     if resuming:
@@ -220,6 +236,9 @@ def _train(cfg, train_cfg, env_cfg, logger, run_dir, resuming, primary, devices,
                                        "training stopped")
       ckpt.save(it, state, row)
       log["saved_at"] = it
+      if log["old_run"]:  # the new run can be resumed on its own now
+        runs.drop_old_run(run_dir)
+        log["old_run"] = False
     bar.update(per_iter)
     # Episodes end only every episode_length / unroll iterations: between them, show the last return.
     log["last_ret"] = row["episode_return"] if math.isfinite(row["episode_return"]) else log["last_ret"]
@@ -234,13 +253,16 @@ def _train(cfg, train_cfg, env_cfg, logger, run_dir, resuming, primary, devices,
               f"continue with: python -m hrl_mjx.train resume={run_dir}", file=sys.stderr)
     return bool(stopping)
 
+  finished = False
   try:
     _, _, rows = trainer.train(env, train_cfg, write_row, devices=devices, worker=worker, start_fn=start,
                                iteration_fn=after_iteration)
+    finished = True
   except trainer.TrainingDiverged as e:
     saved = log["saved_at"]
     kept = f"the last good checkpoint (iteration {saved}) is kept" if saved else "no checkpoint was written yet"
-    raise trainer.TrainingDiverged(f"{e}; {kept} in {run_dir}") from None
+    back = "; the run it was to replace is put back" if log["old_run"] else ""
+    raise trainer.TrainingDiverged(f"{e}; {kept} in {run_dir}{back}") from None
   finally:
     stop.restore()
     if bar is not None:
@@ -251,6 +273,10 @@ def _train(cfg, train_cfg, env_cfg, logger, run_dir, resuming, primary, devices,
       wandb_run.finish()
     if ckpt is not None:
       ckpt.close()
+    if log["old_run"] and finished:  # no checkpoint, as a run of no iterations writes none: it replaces the old run
+      runs.drop_old_run(run_dir)
+    elif log["old_run"]:  # a run that failed before its first checkpoint replaces nothing
+      runs.put_back(run_dir)
   if log["compile_s"] is not None and progress and primary:
     print(f"run folder: {run_dir}  (first iteration incl. compile: {log['compile_s']:.1f} s)\n"
           f"TensorBoard: tensorboard --logdir {os.path.join(run_dir, 'tb')}")
@@ -279,7 +305,7 @@ def main(cfg: DictConfig) -> None:
   hc = HydraConfig.get()
   try:
     if cfg.resume:
-      _mute_background_threads()
+      mute_other_threads()  # a damaged checkpoint's read leaves tensorstore's threads printing
       cfg = resolve_resume(cfg, list(hc.overrides.task))
     run(cfg, run_dir=hc.runtime.output_dir)
   except (UsageError, CheckpointError) as e:
@@ -288,31 +314,19 @@ def main(cfg: DictConfig) -> None:
     fail(e, 3)
 
 
-class _MainThreadOnly:
-  """A stderr that drops what other threads write (see _mute_background_threads)."""
-
-  def __init__(self, stream):
-    self._stream = stream
-
-  def write(self, text):
-    return self._stream.write(text) if threading.current_thread() is threading.main_thread() else len(text)
-
-  def __getattr__(self, name):
-    return getattr(self._stream, name)
-
-
-def _mute_background_threads() -> None:
-  """When an orbax restore fails, tensorstore's asyncio threads may print 'Event loop is closed'
-  tracebacks of their own; a resuming CLI keeps stderr for the main thread's one-line errors."""
-  sys.stderr = _MainThreadOnly(sys.stderr)
-
-
 def prevalidate(argv: list[str]) -> None:
   """Check the whole command line before Hydra starts (Hydra creates the run folder first thing):
-  a bad value exits with one line and code 2 and leaves nothing on disk. A multirun's values are
-  checked per job, inside main()."""
-  check_override_keys(argv)
+  a bad value exits with one line and code 2 and leaves nothing on disk; each job of a multirun is
+  checked before the first starts. What a resume reads from its folder is checked in run()."""
   overrides = [a for a in argv if "=" in a and not a.startswith(("-", "hydra"))]
+  try:
+    check_mujoco_gl()  # MuJoCo reads MUJOCO_GL once, when the env first imports it
+    error = syntax_error(overrides)
+    if error:
+      raise UsageError(error)
+  except UsageError as e:
+    fail(e, 2)
+  check_override_keys(argv)
   if any(a in ("-m", "--multirun") for a in argv):
     try:
       for i, job in enumerate(multirun_jobs(overrides)):  # every job's values, before the first job starts
@@ -321,6 +335,7 @@ def prevalidate(argv: list[str]) -> None:
           train_cfg, env_cfg = build_configs(cfg)
           check_skills(train_cfg, env_cfg)
           check_logger(cfg)
+          check_out_dir("run_dir", cfg.run_dir)  # the sweep's folder: its jobs' folders go inside
         except UsageError as e:
           raise UsageError(f"{e} (multirun job {i}: {' '.join(a for a in job if a not in overrides)})") from None
     except UsageError as e:

@@ -93,9 +93,23 @@ def test_switch_worker_acts_as_the_chosen_skill(klimek):
   assert trainer.cfg.tau == 10 and trainer.cfg.manager_action == "choice"
 
 
-def test_klimek_iteration_trains_the_manager_only(klimek):
-  trainer = klimek[0]
-  state = jax.jit(trainer.init)(jax.random.PRNGKey(0))
+def test_klimek_iteration_trains_the_manager_only():
+  """An iteration of the hard-choice manager over two frozen skills (on the toy env: the trainer's logic, not the
+  scene's, is under test) moves the manager and no skill, and logs no worker losses."""
+  from hrl_mjx.skills import Skill, switch_worker
+  from toy_env import CountingEnv
+
+  env = CountingEnv([7.0, 0.0, 5.0, 0.0, 9.0, 0.0, 3.0, 0.0])
+  small = dict(tau=5, envs=8, episode_length=20, windows_per_iter=4, num_minibatches=1, worker_hidden=(8,),
+               manager_hidden=(8,))
+  skills = []
+  for seed, alpha in ((1, 1.0), (2, 0.0)):  # the reacher (alpha = 1) and the gripper (alpha = 0)
+    flat = make_trainer(env, TrainConfig(mode="flat", flat_reward="blended", flat_alpha=alpha, seed=seed, **small))
+    ts = flat.init(jax.random.PRNGKey(seed))
+    skills.append(Skill(flat.worker, flat.cfg, {"params": ts.worker_params, "normalizer": ts.normalizer}))
+  cfg = TrainConfig(manager_action="choice", reacher_run="r", gripper_run="g", **small)
+  trainer = make_trainer(env, cfg, worker=switch_worker(*skills))
+  state = trainer.init(jax.random.PRNGKey(0))
   new, metrics = jax.jit(trainer.iteration)(state)
   same = jax.tree.map(lambda a, b: bool(jnp.array_equal(a, b)), state.worker_params, new.worker_params)
   assert all(jax.tree.leaves(same)), "the frozen skills must not change"

@@ -43,6 +43,8 @@ def test_full_trains_the_whole_budget():
 
 @pytest.mark.parametrize("argv,message", [
     (["--seeds", "0"], "--seeds 0: allowed are integers >= 1"),
+    (["--seeds", "abc"], "--seeds abc: allowed are integers >= 1"),
+    (["--quick", "--final-episodes", "0"], "--final-episodes 0: allowed are integers in [1, 65536]"),
     (["--target", "1.5"], "--target 1.5: allowed is a number in (0, 1]"),
     (["tau=0"], "tau=0 is invalid")])
 def test_bad_input_is_one_line_before_anything_compiles(argv, message, tmp_path, capsys):
