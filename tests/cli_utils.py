@@ -34,3 +34,20 @@ def train(run_dir, iters, *extra, check=True):
 def read_csv(path):
   with open(path) as f:
     return list(csv.DictReader(f))
+
+
+# Damage done to a checkpoint folder (an orbax step) in the hostile-input tests.
+def truncate_files(folder):
+  """Every file but _METADATA cut to a third of its size."""
+  for root, _, files in os.walk(folder):
+    for name in files:
+      if name != "_METADATA":
+        os.truncate(os.path.join(root, name), max(os.path.getsize(os.path.join(root, name)) // 3, 1))
+
+
+def delete_arrays(folder):
+  """The array files (orbax's d/ folders) deleted."""
+  for root, _, files in os.walk(folder):
+    if os.path.basename(root) == "d":
+      for name in files:
+        os.remove(os.path.join(root, name))

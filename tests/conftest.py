@@ -8,11 +8,6 @@ import os
 
 # Exported so that the CLI subprocesses share the cache with this process.
 os.environ.setdefault("HRL_MJX_JAX_CACHE", os.path.expanduser("~/.cache/hrl_mjx/jax"))
-# XLA's CPU compiler without LLVM's costly optimisation passes: the suite's programs compile in about half the
-# time and compute the same numbers (tests/test_reproducible.py's pinned rows hold). Exported, as the cache dir is,
-# to the CLI subprocesses and the notebooks' kernels.
-FAST_COMPILE = "--xla_llvm_disable_expensive_passes=true"
-os.environ["XLA_FLAGS"] = " ".join(f for f in (os.environ.get("XLA_FLAGS", ""), FAST_COMPILE) if f)
 
 import jax  # noqa: E402
 import pytest  # noqa: E402

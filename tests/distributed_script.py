@@ -20,8 +20,7 @@ import sys
 
 mode, out = sys.argv[1], sys.argv[2]
 # One device is jax's default CPU platform, as in the CLI tests: the same compiled program.
-os.environ["XLA_FLAGS"] = " ".join([os.environ.get("XLA_FLAGS", ""),  # the suite's (conftest), then the fake devices
-                                    f"--xla_force_host_platform_device_count={sys.argv[3] if mode == 'devices' else 2}"]).strip()
+os.environ["XLA_FLAGS"] = f"--xla_force_host_platform_device_count={sys.argv[3] if mode == 'devices' else 2}"
 
 import jax  # noqa: E402
 import numpy as np  # noqa: E402

@@ -143,7 +143,7 @@ def test_two_processes_train_like_one(runs):
     (1, ["distributed.num_processes=2"], "distributed.coordinator_address"),
 ])
 def test_bad_device_settings_one_line_exit_2_nothing_written(tmp_path, devices, args, key):
-  env = dict(os.environ, XLA_FLAGS=f"{os.environ.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count={devices}".strip())
+  env = dict(os.environ, XLA_FLAGS=f"--xla_force_host_platform_device_count={devices}")
   proc = subprocess.run([sys.executable, "-m", "hrl_mjx.train", *args, f"run_dir={tmp_path / 'r'}"], cwd=ROOT,
                         capture_output=True, text=True, timeout=300, env=env)
   lines = [line for line in proc.stderr.splitlines() if line.strip()]

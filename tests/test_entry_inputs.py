@@ -17,7 +17,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from omegaconf import OmegaConf
 
-from cli_utils import ROOT
+from cli_utils import ROOT, delete_arrays, truncate_files
 from hrl_mjx import evaluate, plots, render
 from hrl_mjx.cli import CONFIG_DIR, UsageError, check_command, compose
 
@@ -72,20 +72,6 @@ def write_traj(path, steps=3, **arrays):
 @pytest.fixture(scope="module")
 def good_run(tmp_path_factory):
   return write_run(tmp_path_factory.mktemp("good") / "run")
-
-
-def truncate_files(folder):
-  for root, _, files in os.walk(folder):
-    for name in files:
-      if name != "_METADATA":
-        os.truncate(os.path.join(root, name), max(os.path.getsize(os.path.join(root, name)) // 3, 1))
-
-
-def delete_arrays(folder):
-  for root, _, files in os.walk(folder):
-    if os.path.basename(root) == "d":
-      for name in files:
-        os.remove(os.path.join(root, name))
 
 
 def write(path, text):

@@ -22,7 +22,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from omegaconf import OmegaConf
 
-from cli_utils import ROOT
+from cli_utils import ROOT, delete_arrays, truncate_files
 from hrl_mjx import runs, train, trainer
 from hrl_mjx.cli import ALGO_KEYS, UsageError, build_configs, compose
 from hrl_mjx.config import TrainConfig
@@ -243,20 +243,6 @@ def test_set_aside_finishes_what_a_kill_cut_short(old_run):
 
 
 # --- resume of a damaged run ---------------------------------------------------------------------------------
-
-def truncate_files(folder):
-  for root, _, files in os.walk(folder):
-    for name in files:
-      if name != "_METADATA":
-        os.truncate(os.path.join(root, name), max(os.path.getsize(os.path.join(root, name)) // 3, 1))
-
-
-def delete_arrays(folder):
-  for root, _, files in os.walk(folder):
-    if os.path.basename(root) == "d":
-      for name in files:
-        os.remove(os.path.join(root, name))
-
 
 STEP = os.path.join("checkpoints", "latest", "2")
 UNLOADABLE = "its checkpoints/latest/2 cannot be loaded"
