@@ -209,23 +209,36 @@ def cell_settings(out: str, name: str, settings: dict):
       refuse(f"{folder} holds a cell written without settings.json (an earlier version): pass --restart to "
              f"discard it, or another --out")
     return None
-  with open(path) as f:
-    saved = json.load(f)
+  saved = _read_json(path, folder)
   if saved != settings:
     key = next(k for k in sorted(set(saved) | set(settings)) if saved.get(k) != settings.get(k))
     refuse(f"{folder} holds cell {name} with {key}={saved.get(key)!r}, not {settings.get(key)!r}: pass the same "
            f"settings to continue it, --restart to discard the earlier sweep's cells, or another --out")
   if os.path.exists(os.path.join(folder, "cell.json")):
-    with open(os.path.join(folder, "cell.json")) as f:
-      return json.load(f)
+    return _read_json(os.path.join(folder, "cell.json"), folder)
   return "partial"
+
+
+def _read_json(path: str, folder: str):
+  """A cell's JSON file, or a one-line refusal where it does not parse (a hand edit: write_json writes it whole)."""
+  try:
+    with open(path) as f:
+      return json.load(f)
+  except (OSError, ValueError) as e:
+    refuse(f"{path} cannot be read ({e}): pass --restart to discard the earlier sweep's cells, or another --out")
 
 
 def write_settings(out: str, name: str, settings: dict) -> None:
   """OUT/<name>/settings.json: what a later run of the sweep must pass to continue the cell (cell_settings)."""
   os.makedirs(os.path.join(out, name), exist_ok=True)
-  with open(os.path.join(out, name, "settings.json"), "w") as f:
-    json.dump(settings, f, indent=1)
+  write_json(os.path.join(out, name, "settings.json"), settings)
+
+
+def write_json(path: str, value) -> None:
+  """`value` as JSON at `path`, whole or not at all (a temporary file renamed): a kill leaves no half file."""
+  with open(path + ".tmp", "w") as f:
+    json.dump(value, f, indent=1)
+  os.replace(path + ".tmp", path)
 
 
 def discard(out: str, names: list[str]) -> None:
@@ -444,8 +457,7 @@ def run_group(members: list[tuple[str, list[str]]], seeds: int, eval_episodes: i
       row["continued_from_steps"] = first * per_iter
     rows.append(row)
   for row in rows:  # together at the end: the members finish as one
-    with open(os.path.join(out, row["cell"], "cell.json"), "w") as f:
-      json.dump(row, f, indent=1)
+    write_json(os.path.join(out, row["cell"], "cell.json"), row)
   if partial:
     shutil.rmtree(partial, ignore_errors=True)
   return rows

@@ -75,7 +75,7 @@ def main(argv=None):
   p.add_argument("--full", action="store_true", help="train the whole budget, also once every seed is there")
   p.add_argument("--quick", action="store_true", help=QUICK_HELP)
   p.add_argument("--out", help="JSON path (default: benchmarks/results/time_to_solve_<platform>.json)")
-  p.add_argument("overrides", nargs="*", help="config overrides (default: experiment=solve)")
+  p.add_argument("overrides", nargs="*", help="config overrides, on top of experiment=solve unless they name an experiment")
   args = p.parse_args(argv)
   fill_sizes(args, SIZES, QUICK_SIZES)
   if not 0.0 < args.target <= 1.0:
@@ -88,12 +88,16 @@ def main(argv=None):
   from hrl_mjx.cli import UsageError
   from hrl_mjx.train import build_configs, compose, enable_compilation_cache
 
-  overrides = (args.overrides or ["experiment=solve"]) + (QUICK if args.quick else [])
+  preset = [] if any(o.startswith("experiment=") for o in args.overrides) else ["experiment=solve"]
+  overrides = preset + (QUICK if args.quick else []) + args.overrides  # the command line's overrides win
   try:
     cfg = compose(overrides)
     train_cfg, env_cfg = build_configs(cfg)
   except UsageError as e:
     refuse(e)
+  if train_cfg.num_iterations < 1:
+    refuse(f"total_steps={train_cfg.total_steps} is invalid: must be at least one iteration "
+           f"({train_cfg.steps_per_iter} env steps)")
 
   import jax
   import numpy as np

@@ -111,12 +111,12 @@ def run(cfg: DictConfig | dict, run_dir: str | None = None, progress: bool = Tru
   if primary:
     check_run_dir(run_dir, resuming, overwrite)
     check_unlocked(run_dir)
-    if resuming:  # all that the resume reads, before anything is written
-      check_resume(run_dir)
 
   # Heavy imports (jax, in join_devices) only after the input is known to be good.
   enable_compilation_cache()
   devices = join_devices(launch, train_cfg)
+  if primary and resuming:  # all that the resume reads, before anything is written; after join_devices, as
+    check_resume(run_dir)   # reading the checkpoint starts JAX's backend, which jax.distributed must precede
   lock, fresh, replace = None, False, False
   try:
     if primary:  # held from here to the end: a second training into the folder is refused

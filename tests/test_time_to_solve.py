@@ -46,7 +46,8 @@ def test_full_trains_the_whole_budget():
     (["--seeds", "abc"], "--seeds abc: allowed are integers >= 1"),
     (["--quick", "--final-episodes", "0"], "--final-episodes 0: allowed are integers in [1, 65536]"),
     (["--target", "1.5"], "--target 1.5: allowed is a number in (0, 1]"),
-    (["tau=0"], "tau=0 is invalid")])
+    (["tau=0"], "tau=0 is invalid"),
+    (["total_steps=0"], "total_steps=0 is invalid: must be at least one iteration")])
 def test_bad_input_is_one_line_before_anything_compiles(argv, message, tmp_path, capsys):
   from benchmarks import time_to_solve
 
