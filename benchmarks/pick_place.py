@@ -27,8 +27,8 @@ import os
 import sys
 
 sys.path.insert(0, os.path.dirname(__file__))
-from common import ArgumentParser, check_out_folder, fill_sizes, integer, report  # noqa: E402
-from tau_sweep import cell_config, check_seeds, run_cells, sweep_flags  # noqa: E402
+from common import ArgumentParser, check_out_folder, fill_sizes, integer  # noqa: E402
+from tau_sweep import cell_config, check_seeds, report_cells, run_cells, sweep_flags  # noqa: E402
 
 PRESET = ["experiment=pick_place"]
 FLAT_ON = ["mode=flat", "flat_reward=blended"]  # eq. 17 with fixed weights, or one sub-task's (flat_subtask)
@@ -72,12 +72,8 @@ def main(argv=None):
   cells = [(name, o + [f"total_steps={share[name]}"]) for name, o in CELLS.items() if name in only]
   rows = run_cells(cells, extra, args.seeds, args.eval_episodes, args.out, args.parallel, args.first_seed,
                    restart=args.restart)
-  for r in rows:
-    r["train_incl_compile_s"] = round(r["compile_s"] + r["train_s"], 1)
-  meta = {"steps": args.steps, "overrides": args.overrides, "eval_episodes": args.eval_episodes, "parallel": args.parallel}
-  path = report("pick_place", rows, os.path.join(args.out, "summary.json"), quick=args.quick, **meta)
-  if not (args.quick or args.only):  # a part of the table does not replace the whole table's file
-    report("pick_place", rows, None, **meta)
+  path = report_cells("pick_place", rows, args.out, not (args.quick or args.only), args.quick, steps=args.steps,
+                      overrides=args.overrides, eval_episodes=args.eval_episodes, parallel=args.parallel)
   return rows, path
 
 

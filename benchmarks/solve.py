@@ -21,8 +21,8 @@ import os
 import sys
 
 sys.path.insert(0, os.path.dirname(__file__))
-from common import ArgumentParser, check_out_folder, fill_sizes, integer, report  # noqa: E402
-from tau_sweep import QUICK, check_seeds, run_cells, sweep_flags  # noqa: E402
+from common import ArgumentParser, check_out_folder, fill_sizes, integer  # noqa: E402
+from tau_sweep import QUICK, check_seeds, report_cells, run_cells, sweep_flags  # noqa: E402
 
 CELLS = {
     "solve": ["experiment=solve"],
@@ -49,12 +49,8 @@ def main(argv=None):
   cells = [(name, o) for name, o in CELLS.items() if not args.only or name in args.only]
   rows = run_cells(cells, extra, args.seeds, args.eval_episodes, args.out, first_seed=args.first_seed,
                    restart=args.restart)
-  for r in rows:
-    r["train_incl_compile_s"] = round(r["compile_s"] + r["train_s"], 1)
-  meta = {"steps": args.steps, "overrides": args.overrides, "eval_episodes": args.eval_episodes}
-  path = report("solve", rows, os.path.join(args.out, "summary.json"), quick=args.quick, **meta)
-  if not (args.quick or args.only):  # a part of the table does not replace the whole table's file
-    report("solve", rows, None, **meta)
+  path = report_cells("solve", rows, args.out, not (args.quick or args.only), args.quick, steps=args.steps,
+                      overrides=args.overrides, eval_episodes=args.eval_episodes)
   return rows, path
 
 

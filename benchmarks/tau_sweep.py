@@ -720,6 +720,17 @@ def with_rollout(cells: list[tuple[str, list[str]]], rollout: int, extra: list[s
   return [(name, o + [f"algo.windows_per_iter={rollout // taus[name]}"]) for name, o in cells]
 
 
+def report_cells(name: str, rows: list[dict], out: str, whole: bool, quick: bool = False, **meta) -> str:
+  """A table of run_cells' rows (each with its train_incl_compile_s) to OUT/summary.json, and for a whole table
+  (`whole`: no --quick, no --only) also to benchmarks/results/<name>_<platform>.json: a part does not replace it."""
+  for r in rows:
+    r["train_incl_compile_s"] = round(r["compile_s"] + r["train_s"], 1)
+  path = report(name, rows, os.path.join(out, "summary.json"), quick=quick, **meta)
+  if whole:
+    report(name, rows, None, **meta)
+  return path
+
+
 def check_seeds(args) -> None:
   """Refuse (one line, exit 2) seeds past what jax.random.PRNGKey takes: the last, first-seed + seeds - 1."""
   last = args.first_seed + args.seeds - 1

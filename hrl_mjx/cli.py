@@ -359,6 +359,15 @@ def check_command(argv: list[str], config_name: str, check) -> None:
       raise UsageError(f"{e} (multirun job {i}: {' '.join(job)})" if len(jobs) > 1 else str(e)) from None
 
 
+def prevalidate(argv: list[str], config_name: str, check) -> None:
+  """check_command for an entry point's `main`: a bad command line is one line on stderr and exit code 2, before
+  Hydra starts, and nothing is written."""
+  try:
+    check_command(argv, config_name, check)
+  except UsageError as e:
+    fail(e, 2)
+
+
 def _allowed(kind) -> tuple[str, Any]:
   """(what the annotation `kind` allows, in words; the test of a value)."""
   args = typing.get_args(kind)

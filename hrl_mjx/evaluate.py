@@ -19,7 +19,8 @@ from typing import Literal, Mapping, Optional
 import hydra
 from omegaconf import MISSING, DictConfig
 
-from hrl_mjx.cli import (CONFIG_DIR, UsageError, check_command, check_mujoco_gl, check_types, fail, mute_other_threads,
+from hrl_mjx import cli
+from hrl_mjx.cli import (CONFIG_DIR, UsageError, check_mujoco_gl, check_types, fail, mute_other_threads,
                          register_keys)
 from hrl_mjx.runs import check_checkpoint, check_out_dir, check_run, load_run, run_configs
 
@@ -173,12 +174,8 @@ def evaluate(run_dir: str, episodes: int = 16, seed: int = 12345, checkpoint: st
 
 
 def prevalidate(argv: list[str]) -> None:
-  """Check the whole command line (each job of a multirun) before Hydra starts: a bad key or value is one line
-  and exit code 2, and nothing is written."""
-  try:
-    check_command(argv, "evaluate", check_args)
-  except UsageError as e:
-    fail(e, 2)
+  """Check the whole command line (each job of a multirun) before Hydra starts (cli.prevalidate)."""
+  cli.prevalidate(argv, "evaluate", check_args)
 
 
 @hydra.main(config_path=CONFIG_DIR, config_name="evaluate", version_base=None)

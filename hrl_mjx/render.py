@@ -21,7 +21,8 @@ import hydra
 from omegaconf import MISSING, DictConfig
 
 from hrl_mjx import tasks
-from hrl_mjx.cli import (CONFIG_DIR, UsageError, check_command, check_mujoco_gl, check_types, enable_compilation_cache,
+from hrl_mjx import cli
+from hrl_mjx.cli import (CONFIG_DIR, UsageError, check_mujoco_gl, check_types, enable_compilation_cache,
                          fail, mute_other_threads, register_keys)
 from hrl_mjx.evaluate import MAX_EPISODES
 from hrl_mjx.runs import check_checkpoint, check_out_dir, check_run, load_run, saved_config
@@ -350,12 +351,8 @@ def render_traj(traj: str, out: str | None = None, fps: float = 50, width: int =
 
 
 def prevalidate(argv: list[str]) -> None:
-  """Check the whole command line (each job of a multirun) before Hydra starts: a bad key or value is one line
-  and exit code 2, and nothing is written."""
-  try:
-    check_command(argv, "render", check_args)
-  except UsageError as e:
-    fail(e, 2)
+  """Check the whole command line (each job of a multirun) before Hydra starts (cli.prevalidate)."""
+  cli.prevalidate(argv, "render", check_args)
 
 
 @hydra.main(config_path=CONFIG_DIR, config_name="render", version_base=None)

@@ -19,6 +19,7 @@ from omegaconf import OmegaConf
 
 from cli_utils import ROOT, delete_arrays, truncate_files
 from hrl_mjx import evaluate, plots, render
+import hrl_mjx.cli as app_cli
 from hrl_mjx.cli import CONFIG_DIR, UsageError, check_command, compose
 
 
@@ -117,6 +118,7 @@ def refused(monkeypatch, capfd, caplog):
 
   def check(module, argv, root):
     monkeypatch.setattr(module, "fail", fail)
+    monkeypatch.setattr(app_cli, "fail", fail)  # cli.prevalidate's
     before = tree(root)
     capfd.readouterr()
     caplog.clear()
